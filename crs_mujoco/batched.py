@@ -1,0 +1,269 @@
+"""`BatchedPursuit`: many pursuit games in one MuJoCo model, stepped together.
+
+The rules come from `core` (pure functions); this shell owns the tiled MuJoCo
+model, the per-env seed streams and the automatic resets.
+
+Seed stream (documented contract): episode e of env b draws its start positions from
+`np.random.default_rng(np.random.SeedSequence(entropy, spawn_key=(key, e)))`, where
+`reset(seed=s)` with an int gives every env entropy s and key b, and `reset(seed=[s_0,
+..., s_{B-1}])` gives env b entropy s_b and key 0. So a single env reset with seed s
+replays exactly env b of a batch reset with `seed=[..., s, ...]` at position b, and
+`reset(seed=s)` on a single env equals env 0 of a batch reset with s. `reset()` with
+no seed draws fresh entropy from the OS (recorded in `seed_entropy`). Every finished
+env starts its next episode (e + 1) at once (Gymnasium's "same-step" autoreset): the
+step returns the new episode's first observation in `obs` and the finished episode's
+last one in `final_obs`.
+"""
+
+from __future__ import annotations
+
+import numbers
+from typing import NamedTuple, Sequence
+
+import numpy as np
+
+from crs_mujoco import core
+from crs_mujoco.config import EnvConfig
+from crs_mujoco.core import Observation, State
+from crs_mujoco.masks import Aim
+from crs_mujoco.moves import EVADER_MOVES, N_EVADER_MOVES, N_PURSUER_MOVES, PURSUER_MOVES
+from crs_mujoco.physics import TiledPhysics
+from crs_mujoco.sensor import Perception
+from crs_mujoco.starts import StartSampler
+
+
+class StepResult(NamedTuple):
+    """What `BatchedPursuit.step` returns (B envs)."""
+
+    obs: Observation
+    """Observations to act on next: a new episode's first where an env finished."""
+    pursuer_reward: np.ndarray
+    """(B, NP) float64 step rewards (0 for pursuers already out of play)."""
+    evader_reward: np.ndarray
+    """(B, NE) float64."""
+    terminated: np.ndarray
+    """(B,) bool."""
+    truncated: np.ndarray
+    """(B,) bool."""
+    final_obs: Observation
+    """The step's own successor observations, before any reset (for bootstrapping)."""
+    info: dict
+    """Per-env arrays describing the step before any reset; see `BatchedPursuit.step`."""
+
+
+def _select(tree, where: np.ndarray, fresh):
+    """Where `where` ((B,) bool) holds, take `fresh`'s leaves (arrays of the selected envs)."""
+    if isinstance(tree, tuple):
+        return type(tree)(*(_select(a, where, b) for a, b in zip(tree, fresh)))
+    out = tree.copy()
+    out[where] = fresh
+    return out
+
+
+def _check_actions(actions, shape: tuple[int, int], n_moves: int, role: str, in_play) -> np.ndarray:
+    arr = np.asarray(actions)
+    if arr.shape != shape:
+        raise ValueError(
+            f"{role}_actions must have shape (num_envs, n_{role}s) = {shape}; got {arr.shape}"
+        )
+    if arr.dtype == bool or not np.issubdtype(arr.dtype, np.integer):
+        raise TypeError(f"{role}_actions must hold integers in 0..{n_moves - 1}; got dtype {arr.dtype}")
+    bad = ((arr < 0) | (arr >= n_moves)) & in_play
+    if bad.any():
+        b, i = np.argwhere(bad)[0]
+        raise ValueError(
+            f"{role}_actions[{b}, {i}] ({role}_{i} of env {b}) = {arr[b, i]} is out of range: "
+            f"allowed moves are 0..{n_moves - 1}"
+        )
+    return arr.astype(np.int64, copy=False)
+
+
+class BatchedPursuit:
+    """`num_envs` independent pursuit games advanced by one `mj_step` per control step.
+
+    `step` returns a `StepResult` whose `info` holds, per env and before any reset:
+    `t` (B,), `episode` (B,) index of the episode the step belonged to,
+    `pursuer_pos` (B, NP, 2) / `evader_pos` (B, NE, 2) cells after the step,
+    `pursuer_in_play` / `evader_in_play`, `pursuer_moved` / `evader_moved`,
+    `pursuer_left` / `evader_left`, `captured` (B, NE), `regime` (B, NP, NE) and
+    `perceived_pos` (B, NP, NE, 2) as of `final_obs`, `pursuer_terms` / `evader_terms`
+    (dicts of reward terms), `outcome` (B,) int8 (`core.OUTCOME_NAMES`), `done` (B,),
+    `success` (B,) all evaders captured, `evader_exit` (B,) an evader left the arena
+    this episode, and `episode_steps` (B,) the SPEC metric (length if success, else
+    max_steps), the last three meaningful where `done`.
+    """
+
+    def __init__(self, config: EnvConfig, num_envs: int, autoreset: bool = True) -> None:
+        if not isinstance(config, EnvConfig):
+            raise TypeError(f"config must be an EnvConfig; got {type(config).__name__}")
+        if not isinstance(num_envs, numbers.Integral) or isinstance(num_envs, bool) or num_envs < 1:
+            raise ValueError(f"num_envs={num_envs!r} is invalid: expected an integer >= 1")
+        self.config = config
+        self.num_envs = int(num_envs)
+        self.autoreset = autoreset
+        self.physics = TiledPhysics(config, self.num_envs)
+        self.sampler = StartSampler(config)
+        self.seed_entropy = np.zeros(self.num_envs, dtype=object)
+        self.seed_key = np.arange(self.num_envs)
+        self.episode = np.zeros(self.num_envs, dtype=np.int64)
+        self._state: State | None = None
+        self._obs: Observation | None = None
+        self._done = np.zeros(self.num_envs, dtype=bool)
+
+    # -- state ------------------------------------------------------------------------
+    @property
+    def state(self) -> State:
+        """The current batch state (read-only view of the game)."""
+        if self._state is None:
+            raise RuntimeError("call reset() before using the environment")
+        return self._state
+
+    @property
+    def obs(self) -> Observation:
+        """The observations of the current state."""
+        if self._obs is None:
+            raise RuntimeError("call reset() before using the environment")
+        return self._obs
+
+    def episode_rng(self, env: int, episode: int) -> np.random.Generator:
+        """The generator that draws env `env`'s start positions for episode `episode`."""
+        seq = np.random.SeedSequence(
+            int(self.seed_entropy[env]), spawn_key=(int(self.seed_key[env]), int(episode))
+        )
+        return np.random.default_rng(seq)
+
+    def _fresh(self, envs: np.ndarray) -> State:
+        starts = [self.sampler.sample(self.episode_rng(b, self.episode[b])) for b in envs]
+        pursuers = np.stack([s[0] for s in starts])
+        evaders = np.stack([s[1] for s in starts])
+        return core.initial_state(self.config, pursuers, evaders)
+
+    def _sync_bodies(self) -> None:
+        state = self._state
+        self.physics.set_positions(np.concatenate([state.pursuer_pos, state.evader_pos], axis=1))
+
+    # -- API --------------------------------------------------------------------------
+    def reset(self, seed: int | Sequence[int] | None = None) -> tuple[Observation, dict]:
+        """Start a new episode in every env. Returns (observations, info with positions).
+
+        With a seed, the seed streams restart at episode 0. Without one, every env
+        moves on to its next episode of the current stream (as Gymnasium's reset does),
+        or, before any seed was given, fresh entropy is drawn from the OS.
+        """
+        if seed is None and self._state is not None:
+            self.episode += 1
+        else:
+            self._seed(seed)
+            self.episode[:] = 0
+        self._state = self._fresh(np.arange(self.num_envs))
+        self._sync_bodies()
+        self._obs = core.observe(self.config, self._state)
+        self._done[:] = False
+        return self._obs, self._info_of(self._state, self._obs)
+
+    def _seed(self, seed: int | Sequence[int] | None) -> None:
+        if seed is None:
+            self.seed_entropy[:] = np.random.SeedSequence().entropy
+            self.seed_key = np.arange(self.num_envs)
+        elif isinstance(seed, numbers.Integral) and not isinstance(seed, bool):
+            if seed < 0:
+                raise ValueError(f"seed={seed} is invalid: expected a non-negative integer")
+            self.seed_entropy[:] = int(seed)
+            self.seed_key = np.arange(self.num_envs)
+        else:
+            seeds = list(seed)
+            if len(seeds) != self.num_envs or not all(
+                isinstance(s, numbers.Integral) and not isinstance(s, bool) and s >= 0 for s in seeds
+            ):
+                raise ValueError(
+                    f"seed must be a non-negative int or {self.num_envs} non-negative ints; got {seed!r}"
+                )
+            self.seed_entropy[:] = [int(s) for s in seeds]
+            self.seed_key = np.zeros(self.num_envs, dtype=np.int64)
+
+    def _info_of(self, state: State, obs: Observation) -> dict:
+        return {
+            "t": state.t,
+            "episode": self.episode.copy(),
+            "pursuer_pos": state.pursuer_pos,
+            "evader_pos": state.evader_pos,
+            "pursuer_in_play": state.pursuer_in_play,
+            "evader_in_play": state.evader_in_play,
+            "regime": obs.perception.regime,
+            "perceived_pos": obs.perception.position,
+        }
+
+    def rule_actions(self) -> tuple[np.ndarray, np.ndarray]:
+        """The greedy rule policy's moves for the current observations (both sides)."""
+        from crs_mujoco.policies import greedy
+
+        obs = self.obs
+        return (
+            greedy(obs.pursuer_aim, obs.pursuer_mask.astype(bool), PURSUER_MOVES, flee=False),
+            greedy(obs.evader_aim, obs.evader_mask.astype(bool), EVADER_MOVES, flee=True),
+        )
+
+    def step(self, pursuer_actions, evader_actions) -> StepResult:
+        """Advance every env one control step; finished envs start their next episode."""
+        state = self.state
+        if not self.autoreset and self._done.any():
+            raise RuntimeError("an episode has ended; call reset() before stepping again")
+        B, cfg = self.num_envs, self.config
+        pa = _check_actions(
+            pursuer_actions, (B, cfg.n_pursuers), N_PURSUER_MOVES, "pursuer", state.pursuer_in_play
+        )
+        ea = _check_actions(
+            evader_actions, (B, cfg.n_evaders), N_EVADER_MOVES, "evader", state.evader_in_play
+        )
+        pa = np.where(state.pursuer_in_play, pa, 0)
+        ea = np.where(state.evader_in_play, ea, 0)
+        disp = np.concatenate(
+            [
+                PURSUER_MOVES[pa] * state.pursuer_in_play[..., None],
+                EVADER_MOVES[ea] * state.evader_in_play[..., None],
+            ],
+            axis=1,
+        )
+        moved_to = self.physics.advance(disp)
+        new_state, tr, perception = core.transition(
+            cfg, state, moved_to[:, : cfg.n_pursuers], moved_to[:, cfg.n_pursuers :]
+        )
+        final_obs = core.observe(cfg, new_state, perception)
+        done = tr.terminated | tr.truncated
+
+        info = self._info_of(new_state, final_obs)
+        success = tr.outcome == core.CAPTURED_ALL
+        info.update(
+            pursuer_moved=tr.pursuer_moved,
+            evader_moved=tr.evader_moved,
+            pursuer_left=tr.pursuer_left,
+            evader_left=tr.evader_left,
+            captured=tr.captured,
+            pursuer_blocked=tr.pursuer_blocked,
+            evader_blocked=tr.evader_blocked,
+            pursuer_terms=tr.pursuer_terms,
+            evader_terms=tr.evader_terms,
+            outcome=tr.outcome,
+            done=done,
+            success=success,
+            evader_exit=new_state.evader_exited.any(-1),
+            episode_steps=np.where(success, new_state.t, cfg.max_steps),
+        )
+
+        obs = final_obs
+        if self.autoreset and done.any():
+            envs = np.flatnonzero(done)
+            self.episode[envs] += 1
+            fresh = self._fresh(envs)
+            fresh_obs = core.observe(cfg, fresh)
+            new_state = core.reset_where(new_state, done, fresh)
+            obs = _select(final_obs, done, fresh_obs)
+        else:
+            self._done = done
+        self._state = new_state
+        self._obs = obs
+        self._sync_bodies()
+        return StepResult(obs, tr.pursuer_reward, tr.evader_reward, tr.terminated, tr.truncated, final_obs, info)
+
+
+__all__ = ["Aim", "BatchedPursuit", "Observation", "Perception", "StepResult"]

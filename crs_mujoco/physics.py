@@ -1,0 +1,261 @@
+"""MuJoCo in the loop: MJCF composition, tiling and the grid-exact dynamics.
+
+`compose_env_mjcf` builds one arena with `n_pursuers` + `n_evaders` bodies from the
+files in `models/` with dm_control's `mjcf`; `TiledPhysics` tiles `num_envs` copies of it
+into one compiled `MjModel`, arenas side by side and nothing crossing between them, so
+that one `mj_step` advances every env.
+
+Grid-exact dynamics (`dynamics="grid"`): a move of (dx, dy) cells is executed as the
+joint velocity (dx, dy) / period for one control period (`physics_substeps` MuJoCo
+steps of `timestep / physics_substeps`); with gravity, actuation, contacts and
+constraints disabled, Euler integrates that velocity exactly up to rounding, and the
+body is then snapped onto the lattice, so after every step `qpos` holds the integer
+positions exactly.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import gc
+import math
+import os
+import sys
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from crs_mujoco.config import EnvConfig
+
+MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
+if not MODELS_DIR.is_dir():  # installed as a wheel: the MJCF ships inside the package
+    MODELS_DIR = Path(__file__).resolve().parent / "models"
+ARENA_GAP_CELLS = 4
+"""Empty cells between neighbouring tiled arenas."""
+TILE_BLOCK = 32
+"""Arenas per block when tiling (MjSpec attach grows quadratically in one flat spec)."""
+SNAP_TOLERANCE = 1e-6
+"""Largest drift (cells) from the lattice that the grid dynamics accepts before snapping."""
+
+_GRID_DISABLE = (
+    mujoco.mjtDisableBit.mjDSBL_GRAVITY
+    | mujoco.mjtDisableBit.mjDSBL_ACTUATION
+    | mujoco.mjtDisableBit.mjDSBL_CONTACT
+    | mujoco.mjtDisableBit.mjDSBL_CONSTRAINT
+    | mujoco.mjtDisableBit.mjDSBL_SPRING
+    | mujoco.mjtDisableBit.mjDSBL_DAMPER
+)
+
+
+def _mjcf():
+    """dm_control's mjcf, imported without letting it load an OpenGL backend.
+
+    dm_control chooses a GL backend from MUJOCO_GL when first imported; composing XML
+    needs none, and loading one costs tens of MB (and warns without a display).
+    Rendering in this package goes through `mujoco.Renderer`, which is unaffected.
+    """
+    if "dm_control._render" not in sys.modules:
+        previous = os.environ.get("MUJOCO_GL")
+        os.environ["MUJOCO_GL"] = "disable"
+        try:
+            from dm_control import mjcf
+        finally:
+            if previous is None:
+                os.environ.pop("MUJOCO_GL", None)
+            else:
+                os.environ["MUJOCO_GL"] = previous
+        return mjcf
+    from dm_control import mjcf
+
+    return mjcf
+
+
+def agent_names(config: EnvConfig) -> list[str]:
+    """`pursuer_0..`, then `evader_0..`: the agent ids and the order of bodies in a tile."""
+    return [f"pursuer_{i}" for i in range(config.n_pursuers)] + [
+        f"evader_{k}" for k in range(config.n_evaders)
+    ]
+
+
+def compose_env_mjcf(config: EnvConfig):
+    """One arena with its agents, as a dm_control `mjcf.RootElement`."""
+    mjcf = _mjcf()
+    arena = mjcf.from_path(str(MODELS_DIR / "arena.xml"))
+    arena.model = "crs_pursuit"
+    L, W = config.arena_size
+
+    floor = arena.find("geom", "floor")
+    floor.size = [L / 2, W / 2, floor.size[2]]
+    floor.pos = [L / 2, W / 2, 0]
+    for geom, horizontal in (
+        (arena.find("geom", "boundary_south"), True),
+        (arena.find("geom", "boundary_north"), True),
+        (arena.find("geom", "boundary_west"), False),
+        (arena.find("geom", "boundary_east"), False),
+    ):
+        half = geom.dclass.geom.size if geom.size is None else geom.size
+        thick, height = half[0], half[2]
+        name = geom.name.split("_")[1]
+        if horizontal:
+            geom.size = [L / 2 + thick, thick, height]
+            geom.pos = [L / 2, 0 if name == "south" else W, height]
+        else:
+            geom.size = [thick, W / 2 + thick, height]
+            geom.pos = [0 if name == "west" else L, W / 2, height]
+    for side in ("south", "north", "west", "east"):
+        wall = arena.find("geom", f"wall_{side}")
+        if config.boundary != "wall":
+            wall.remove()
+            continue
+        half = wall.dclass.geom.size
+        thick, height = half[0], half[2]
+        # The wall's inner face stands on the drawn boundary.
+        if side in ("south", "north"):
+            wall.size = [L / 2 + 2 * thick, thick, height]
+            wall.pos = [L / 2, -thick if side == "south" else W + thick, height]
+        else:
+            wall.size = [thick, W / 2 + 2 * thick, height]
+            wall.pos = [-thick if side == "west" else L + thick, W / 2, height]
+
+    camera = arena.find("camera", "top")
+    margin = 1.06
+    camera.pos = [L / 2, W / 2, camera.pos[2] + max(L, W)]
+    camera.fovy = max(L, W) * margin
+
+    for name in agent_names(config):
+        role = name.split("_")[0]
+        body = mjcf.from_path(str(MODELS_DIR / f"{role}.xml"))
+        body.model = name
+        arena.attach(body)
+    return arena
+
+
+TOP_CAMERA = "top"
+"""Name of the arena's top-down camera (models/arena.xml)."""
+
+
+def env_spec(config: EnvConfig) -> mujoco.MjSpec:
+    """One env as an MjSpec: the dm_control composition, with the top camera orthographic."""
+    spec = mujoco.MjSpec.from_string(compose_env_mjcf(config).to_xml_string())
+    # dm_control's schema lacks the camera's `orthographic` attribute, so it is set here.
+    spec.camera(TOP_CAMERA).proj = mujoco.mjtProjection.mjPROJ_ORTHOGRAPHIC
+    return spec
+
+
+def env_xml(config: EnvConfig) -> str:
+    """The MJCF of one env, as compiled (what logs attach as the scene's model)."""
+    spec = env_spec(config)
+    spec.compile()
+    return spec.to_xml()
+
+
+def tile_origins(num_envs: int, arena_size: tuple[int, int]) -> np.ndarray:
+    """World position (metres) of each env's lattice origin. Returns (B, 2) float64."""
+    cols = math.ceil(math.sqrt(num_envs))
+    pitch = np.asarray(arena_size, dtype=np.float64) + ARENA_GAP_CELLS
+    b = np.arange(num_envs)
+    return np.stack([(b % cols) * pitch[0], (b // cols) * pitch[1]], -1)
+
+
+def build_model(config: EnvConfig, num_envs: int) -> mujoco.MjModel:
+    """Compile `num_envs` tiled copies of the env MJCF into one MjModel.
+
+    Names inside env b are prefixed `block_{b // TILE_BLOCK}/env_{b}/`.
+    """
+    child = env_spec(config)
+    origins = tile_origins(num_envs, config.arena_size)
+    world = mujoco.MjSpec.from_string(env_xml_header(child))
+    for start in range(0, num_envs, TILE_BLOCK):
+        block = mujoco.MjSpec.from_string(env_xml_header(child))
+        for b in range(start, min(start + TILE_BLOCK, num_envs)):
+            frame = block.worldbody.add_frame(pos=[*origins[b], 0.0])
+            block.attach(child.copy(), frame=frame, prefix=f"env_{b}/")
+        world.attach(block, frame=world.worldbody.add_frame(), prefix=f"block_{start // TILE_BLOCK}/")
+    period_s = child.option.timestep
+    model = world.compile()
+    del world, block, child
+    gc.collect()
+    _release_freed_memory()
+    model.opt.timestep = period_s / config.physics_substeps
+    if config.dynamics == "grid":
+        model.opt.disableflags |= int(_GRID_DISABLE)
+    return model
+
+
+def _release_freed_memory() -> None:
+    """Give the spec builder's freed heap back to the OS (glibc keeps ~600 MB otherwise)."""
+    try:
+        ctypes.CDLL("libc.so.6").malloc_trim(0)
+    except (OSError, AttributeError):  # not glibc: nothing to do
+        pass
+
+
+def env_xml_header(child: mujoco.MjSpec) -> str:
+    """An empty world carrying the env's global options (integrator, visual settings)."""
+    integrator = {
+        mujoco.mjtIntegrator.mjINT_EULER: "Euler",
+        mujoco.mjtIntegrator.mjINT_RK4: "RK4",
+        mujoco.mjtIntegrator.mjINT_IMPLICIT: "implicit",
+        mujoco.mjtIntegrator.mjINT_IMPLICITFAST: "implicitfast",
+    }[child.option.integrator]
+    g = " ".join(repr(float(v)) for v in child.option.gravity)
+    return (
+        f'<mujoco model="crs_pursuit_tiled"><option timestep="{child.option.timestep!r}" '
+        f'integrator="{integrator}" gravity="{g}"/>'
+        f'<visual><global offwidth="{child.visual.global_.offwidth}" '
+        f'offheight="{child.visual.global_.offheight}"/></visual></mujoco>'
+    )
+
+
+class TiledPhysics:
+    """One MjModel / MjData holding every env; agent positions as a (B, N, 2) view."""
+
+    def __init__(self, config: EnvConfig, num_envs: int) -> None:
+        self.config = config
+        self.num_envs = num_envs
+        self.model = build_model(config, num_envs)
+        self.data = mujoco.MjData(self.model)
+        n_agents = config.n_agents
+        names = agent_names(config)
+        qpos_adr = np.empty((num_envs, n_agents, 2), dtype=np.int64)
+        dof_adr = np.empty((num_envs, n_agents, 2), dtype=np.int64)
+        for b in range(num_envs):
+            prefix = f"block_{b // TILE_BLOCK}/env_{b}/"
+            for j, name in enumerate(names):
+                for axis, joint_name in enumerate(("x", "y")):
+                    joint = self.model.joint(f"{prefix}{name}/{joint_name}")
+                    qpos_adr[b, j, axis] = joint.qposadr[0]
+                    dof_adr[b, j, axis] = joint.dofadr[0]
+        expected = np.arange(num_envs * n_agents * 2).reshape(qpos_adr.shape)
+        if not (np.array_equal(qpos_adr, expected) and np.array_equal(dof_adr, expected)):
+            raise RuntimeError("unexpected joint layout in the tiled model")
+        # Views: writing them writes MjData.
+        self.qpos = self.data.qpos.reshape(num_envs, n_agents, 2)
+        self.qvel = self.data.qvel.reshape(num_envs, n_agents, 2)
+        self.period_s = self.model.opt.timestep * config.physics_substeps
+
+    def advance(self, displacement: np.ndarray) -> np.ndarray:
+        """Drive every body by `displacement` cells over one control period through mj_step.
+
+        displacement: (B, N, 2) int64 cells. Returns the snapped (B, N, 2) int64 positions.
+        """
+        self.qvel[...] = displacement / self.period_s
+        mujoco.mj_step(self.model, self.data, nstep=self.config.physics_substeps)
+        snapped = np.rint(self.qpos)
+        drift = np.abs(self.qpos - snapped).max(initial=0.0)
+        if drift > SNAP_TOLERANCE:
+            raise RuntimeError(f"grid dynamics drifted {drift:g} cells off the lattice")
+        self.qvel[...] = 0.0
+        return snapped.astype(np.int64)
+
+    def set_positions(self, positions: np.ndarray) -> None:
+        """Write lattice positions (B, N, 2) int64 into qpos exactly."""
+        self.qpos[...] = positions
+
+    def camera_name(self, env: int) -> str:
+        """Name of env `env`'s top-down camera in the tiled model."""
+        return f"block_{env // TILE_BLOCK}/env_{env}/{TOP_CAMERA}"
+
+    def world_origin(self) -> np.ndarray:
+        """(B, 2) world position of each env's lattice origin (metres)."""
+        return tile_origins(self.num_envs, self.config.arena_size)
