@@ -18,7 +18,8 @@ last one in `final_obs`.
 from __future__ import annotations
 
 import numbers
-from typing import NamedTuple, Sequence
+from collections.abc import Sequence
+from typing import NamedTuple
 
 import numpy as np
 
@@ -67,7 +68,9 @@ def _check_actions(actions, shape: tuple[int, int], n_moves: int, role: str, in_
             f"{role}_actions must have shape (num_envs, n_{role}s) = {shape}; got {arr.shape}"
         )
     if arr.dtype == bool or not np.issubdtype(arr.dtype, np.integer):
-        raise TypeError(f"{role}_actions must hold integers in 0..{n_moves - 1}; got dtype {arr.dtype}")
+        raise TypeError(
+            f"{role}_actions must hold integers in 0..{n_moves - 1}; got dtype {arr.dtype}"
+        )
     bad = ((arr < 0) | (arr >= n_moves)) & in_play
     if bad.any():
         b, i = np.argwhere(bad)[0]
@@ -173,7 +176,8 @@ class BatchedPursuit:
         else:
             seeds = list(seed)
             if len(seeds) != self.num_envs or not all(
-                isinstance(s, numbers.Integral) and not isinstance(s, bool) and s >= 0 for s in seeds
+                isinstance(s, numbers.Integral) and not isinstance(s, bool) and s >= 0
+                for s in seeds
             ):
                 raise ValueError(
                     f"seed must be a non-negative int or {self.num_envs} non-negative ints; got {seed!r}"
@@ -263,7 +267,9 @@ class BatchedPursuit:
         self._state = new_state
         self._obs = obs
         self._sync_bodies()
-        return StepResult(obs, tr.pursuer_reward, tr.evader_reward, tr.terminated, tr.truncated, final_obs, info)
+        return StepResult(
+            obs, tr.pursuer_reward, tr.evader_reward, tr.terminated, tr.truncated, final_obs, info
+        )
 
 
 __all__ = ["Aim", "BatchedPursuit", "Observation", "Perception", "StepResult"]

@@ -63,7 +63,11 @@ def provenance() -> dict[str, Any]:
             versions[name] = version(name)
         except PackageNotFoundError:
             versions[name] = None
-    return {"versions": versions, "python": platform.python_version(), "git_revision": _git_revision()}
+    return {
+        "versions": versions,
+        "python": platform.python_version(),
+        "git_revision": _git_revision(),
+    }
 
 
 def write_json_atomic(path: Path, data: Any) -> None:
@@ -144,9 +148,16 @@ def build_parser() -> argparse.ArgumentParser:
     ro.add_argument("--seed", type=int, default=0, help="seed of the start-position streams")
     ro.add_argument("--pursuer-policy", default="rule", help="'rule' (greedy, default) or 'random'")
     ro.add_argument("--evader-policy", default="rule", help="'rule' (greedy, default) or 'random'")
-    ro.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
-                    help="override an EnvConfig field, e.g. --set boundary=wall (repeatable)")
-    ro.add_argument("--out", default=None, help="folder for config.json, episodes.csv, summary.json")
+    ro.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="FIELD=VALUE",
+        help="override an EnvConfig field, e.g. --set boundary=wall (repeatable)",
+    )
+    ro.add_argument(
+        "--out", default=None, help="folder for config.json, episodes.csv, summary.json"
+    )
     ro.add_argument("--quiet", action="store_true", help="no progress bar")
     ro.set_defaults(func=cmd_rollout)
     return parser

@@ -47,14 +47,16 @@ class PursuitEnv(ParallelEnv):
     def __init__(self, config: EnvConfig | None = None, render_mode: str | None = None) -> None:
         self.config = config if config is not None else EnvConfig()
         if render_mode not in (None, "rgb_array"):
-            raise ValueError(f"render_mode={render_mode!r} is invalid: expected None or 'rgb_array'")
+            raise ValueError(
+                f"render_mode={render_mode!r} is invalid: expected None or 'rgb_array'"
+            )
         self.render_mode = render_mode
         self.core = BatchedPursuit(self.config, 1, autoreset=False)
         self.possible_agents = agent_names(self.config)
         self.agents: list[str] = []
         self._renderer = None
 
-    @functools.lru_cache(maxsize=None)
+    @functools.cache
     def observation_space(self, agent: str) -> spaces.Dict:
         dim, n = self._dims(agent)
         return spaces.Dict(
@@ -64,7 +66,7 @@ class PursuitEnv(ParallelEnv):
             }
         )
 
-    @functools.lru_cache(maxsize=None)
+    @functools.cache
     def action_space(self, agent: str) -> spaces.Discrete:
         return spaces.Discrete(self._dims(agent)[1])
 
@@ -80,7 +82,10 @@ class PursuitEnv(ParallelEnv):
         role, idx = agent.split("_")
         i = int(idx)
         if role == "pursuer":
-            return {"observation": obs.pursuer[0, i].copy(), "action_mask": obs.pursuer_mask[0, i].copy()}
+            return {
+                "observation": obs.pursuer[0, i].copy(),
+                "action_mask": obs.pursuer_mask[0, i].copy(),
+            }
         return {"observation": obs.evader[0, i].copy(), "action_mask": obs.evader_mask[0, i].copy()}
 
     def _agent_info(self, info: dict, agent: str, terms: dict | None) -> dict:
@@ -122,7 +127,9 @@ class PursuitEnv(ParallelEnv):
         if not isinstance(a, numbers.Integral) or isinstance(a, bool):
             raise TypeError(f"action for {agent} must be an integer in 0..{n - 1}; got {a!r}")
         if not 0 <= a < n:
-            raise ValueError(f"action for {agent} = {a} is out of range: allowed moves are 0..{n - 1}")
+            raise ValueError(
+                f"action for {agent} = {a} is out of range: allowed moves are 0..{n - 1}"
+            )
         return int(a)
 
     def step(self, actions: dict):
@@ -130,7 +137,9 @@ class PursuitEnv(ParallelEnv):
             raise RuntimeError("the episode has ended; call reset()")
         unknown = set(actions) - set(self.possible_agents)
         if unknown:
-            raise ValueError(f"actions for unknown agents {sorted(unknown)}; agents are {self.possible_agents}")
+            raise ValueError(
+                f"actions for unknown agents {sorted(unknown)}; agents are {self.possible_agents}"
+            )
         cfg = self.config
         pa = np.zeros((1, cfg.n_pursuers), dtype=np.int64)
         ea = np.zeros((1, cfg.n_evaders), dtype=np.int64)
@@ -151,7 +160,9 @@ class PursuitEnv(ParallelEnv):
             i = int(idx)
             left = bool(info[f"{role}_left"][0, i])
             obs[agent] = self._agent_obs(result.final_obs, agent)
-            rewards[agent] = float((result.pursuer_reward if role == "pursuer" else result.evader_reward)[0, i])
+            rewards[agent] = float(
+                (result.pursuer_reward if role == "pursuer" else result.evader_reward)[0, i]
+            )
             terms[agent] = left or terminated
             truncs[agent] = truncated and not left
             infos[agent] = self._agent_info(info, agent, info[f"{role}_terms"])
@@ -161,7 +172,9 @@ class PursuitEnv(ParallelEnv):
     def state(self) -> np.ndarray:
         """Global state: every agent's true position / arena size, pursuers first."""
         s = self.core.state
-        pos = np.concatenate([s.pursuer_pos[0], s.evader_pos[0]]) / np.asarray(self.config.arena_size)
+        pos = np.concatenate([s.pursuer_pos[0], s.evader_pos[0]]) / np.asarray(
+            self.config.arena_size
+        )
         return pos.reshape(-1).astype(np.float32)
 
     def render(self):

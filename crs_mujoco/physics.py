@@ -170,7 +170,9 @@ def build_model(config: EnvConfig, num_envs: int) -> mujoco.MjModel:
         for b in range(start, min(start + TILE_BLOCK, num_envs)):
             frame = block.worldbody.add_frame(pos=[*origins[b], 0.0])
             block.attach(child.copy(), frame=frame, prefix=f"env_{b}/")
-        world.attach(block, frame=world.worldbody.add_frame(), prefix=f"block_{start // TILE_BLOCK}/")
+        world.attach(
+            block, frame=world.worldbody.add_frame(), prefix=f"block_{start // TILE_BLOCK}/"
+        )
     period_s = child.option.timestep
     model = world.compile()
     del world, block, child

@@ -41,9 +41,7 @@ def boundary_penalty(hit: np.ndarray, rc: float, rd: float) -> np.ndarray:
     return np.where(hit, -(rd - rc) / rc, 0.0)
 
 
-def capture_terms(
-    same_cell: np.ndarray, r0: float
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def capture_terms(same_cell: np.ndarray, r0: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Capture rewards (eqs. 5, 10).
 
     same_cell: (B, NP, NE) bool, pursuer i in play shares evader k's cell and k is in

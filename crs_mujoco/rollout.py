@@ -8,7 +8,7 @@ Episodes are chosen by index, not by completion time: env b contributes its epis
 from __future__ import annotations
 
 import math
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 from tqdm.auto import tqdm
@@ -30,10 +30,14 @@ def fixed_policy(name: str, side: str) -> Policy:
         raise ValueError(f"unknown {side} policy {name!r}; expected one of {FIXED_POLICIES}")
     if side == "pursuer":
         if name == "rule":
-            return lambda obs, rng: greedy(obs.pursuer_aim, obs.pursuer_mask.astype(bool), PURSUER_MOVES, flee=False)
+            return lambda obs, rng: greedy(
+                obs.pursuer_aim, obs.pursuer_mask.astype(bool), PURSUER_MOVES, flee=False
+            )
         return lambda obs, rng: uniform(obs.pursuer_mask.astype(bool), rng)
     if name == "rule":
-        return lambda obs, rng: greedy(obs.evader_aim, obs.evader_mask.astype(bool), EVADER_MOVES, flee=True)
+        return lambda obs, rng: greedy(
+            obs.evader_aim, obs.evader_mask.astype(bool), EVADER_MOVES, flee=True
+        )
     return lambda obs, rng: uniform(obs.evader_mask.astype(bool), rng)
 
 
