@@ -136,9 +136,8 @@ class BatchedPursuit:
         return np.random.default_rng(seq)
 
     def _fresh(self, envs: np.ndarray) -> State:
-        starts = [self.sampler.sample(self.episode_rng(b, self.episode[b])) for b in envs]
-        pursuers = np.stack([s[0] for s in starts])
-        evaders = np.stack([s[1] for s in starts])
+        rngs = [self.episode_rng(b, self.episode[b]) for b in envs]
+        pursuers, evaders = self.sampler.sample_batch(rngs)
         return core.initial_state(self.config, pursuers, evaders)
 
     def _sync_bodies(self) -> None:

@@ -27,7 +27,7 @@ import numpy as np
 
 from crs_mujoco import masks, rewards
 from crs_mujoco.config import EnvConfig
-from crs_mujoco.moves import EVADER_MOVES, PURSUER_MOVES
+from crs_mujoco.moves import EVADER_MOVES, HOVER, PURSUER_MOVES
 from crs_mujoco.observations import evader_observation, pursuer_observation
 from crs_mujoco.sensor import MISSING, Perception, perceive, ring_index
 
@@ -35,6 +35,10 @@ RUNNING, CAPTURED_ALL, EVADERS_GONE, PURSUERS_GONE, TRUNCATED = range(5)
 OUTCOME_NAMES = ("running", "captured_all", "evaders_gone", "pursuers_gone", "truncated")
 """Outcome codes: all evaders captured (success); no evader in play but some left the
 arena; no pursuer in play; `max_steps` reached."""
+
+
+_HOVER_ONLY_P = np.arange(len(PURSUER_MOVES)) == HOVER
+_HOVER_ONLY_E = np.arange(len(EVADER_MOVES)) == HOVER
 
 
 @dataclass(frozen=True)
@@ -190,15 +194,12 @@ def observe(config: EnvConfig, state: State, perception: Perception | None = Non
         )
     p_aim = masks.pursuer_aim(state.pursuer_pos, perception.position, perception.distance)
     e_aim = masks.evader_aim(state.evader_pos, state.pursuer_pos, state.pursuer_in_play)
-    p_mask = masks.action_mask(p_aim, PURSUER_MOVES, config.pursuer_mask)
-    e_mask = masks.action_mask(e_aim, EVADER_MOVES, config.evader_mask)
+    reach = max(config.arena_size) + 4  # |v| per axis never exceeds L + 2
+    p_mask = masks.action_mask_cached(p_aim, "pursuer", config.pursuer_mask, reach)
+    e_mask = masks.action_mask_cached(e_aim, "evader", config.evader_mask, reach)
     # An agent out of play may only hover (PettingZoo's final observation, SPEC step 6).
-    hover_only_p = np.zeros_like(p_mask)
-    hover_only_p[..., -1] = True
-    hover_only_e = np.zeros_like(e_mask)
-    hover_only_e[..., 8] = True
-    p_mask = np.where(state.pursuer_in_play[..., None], p_mask, hover_only_p)
-    e_mask = np.where(state.evader_in_play[..., None], e_mask, hover_only_e)
+    p_mask = np.where(state.pursuer_in_play[..., None], p_mask, _HOVER_ONLY_P)
+    e_mask = np.where(state.evader_in_play[..., None], e_mask, _HOVER_ONLY_E)
     return Observation(
         pursuer=pursuer_observation(
             state.pursuer_pos,

@@ -14,11 +14,12 @@ pursuer (evader). Masks per mode, with "no aim" meaning nothing to aim at or fle
 
 from __future__ import annotations
 
+import functools
 from typing import NamedTuple
 
 import numpy as np
 
-from crs_mujoco.moves import HOVER
+from crs_mujoco.moves import EVADER_MOVES, HOVER, PURSUER_MOVES
 
 COSINE_TOLERANCE = 1e-9
 """Moves whose cosine with v is within this of the best are all allowed ('paper')."""
@@ -92,3 +93,28 @@ def action_mask(aim: Aim, table: np.ndarray, mode: str) -> np.ndarray:
     mask &= active[..., None]
     mask[..., HOVER] |= ~active
     return mask
+
+
+@functools.lru_cache(maxsize=32)
+def _mask_lookup(role: str, mode: str, reach: int) -> np.ndarray:
+    table = PURSUER_MOVES if role == "pursuer" else EVADER_MOVES
+    axis = np.arange(-reach, reach + 1)
+    v = np.stack(np.meshgrid(axis, axis, indexing="ij"), -1).reshape(1, -1, 2)
+    aim = Aim(v, np.ones(v.shape[:2], dtype=bool), np.zeros(v.shape[:2], dtype=np.int64))
+    out = action_mask(aim, table, mode).reshape(len(axis), len(axis), len(table))
+    out.setflags(write=False)
+    return out
+
+
+def action_mask_cached(aim: Aim, role: str, mode: str, reach: int) -> np.ndarray:
+    """`action_mask` through a table of every aim vector with |v_x|, |v_y| <= reach.
+
+    The masks of 'paper' and 'halfplane' depend on v alone (no aim gives v = 0, whose
+    mask is hover only), so they are computed once per vector by `action_mask` itself
+    and looked up. Vectors beyond `reach` fall back to the direct computation.
+    """
+    table = PURSUER_MOVES if role == "pursuer" else EVADER_MOVES
+    v = aim.vector
+    if mode == "none" or (np.abs(v).max(initial=0) > reach):
+        return action_mask(aim, table, mode)
+    return _mask_lookup(role, mode, reach)[v[..., 0] + reach, v[..., 1] + reach]

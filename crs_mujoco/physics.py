@@ -139,7 +139,36 @@ def env_spec(config: EnvConfig) -> mujoco.MjSpec:
     spec = mujoco.MjSpec.from_string(compose_env_mjcf(config).to_xml_string())
     # dm_control's schema lacks the camera's `orthographic` attribute, so it is set here.
     spec.camera(TOP_CAMERA).proj = mujoco.mjtProjection.mjPROJ_ORTHOGRAPHIC
+    _drop_attachment_bodies(spec, agent_names(config))
     return spec
+
+
+_MOVED = "moved__"
+
+
+def _drop_attachment_bodies(spec: mujoco.MjSpec, names: list[str]) -> None:
+    """Hang each agent body straight from the world instead of from dm_control's frame body.
+
+    `mjcf.attach` wraps every attached model in an empty body; with a thousand tiled
+    arenas those wrappers double the bodies that every mj_step walks. Each agent's
+    subtree (body, joints, geoms, and the actuators on its joints) moves onto a frame
+    at the wrapper's pose, and keeps its names.
+    """
+    spec.copy_during_attach = True
+    for name in names:
+        wrapper = spec.body(f"{name}/")
+        if wrapper.geoms or wrapper.joints:
+            raise RuntimeError(f"attachment body of {name} is not empty")
+        frame = spec.worldbody.add_frame(pos=wrapper.pos, quat=wrapper.quat)
+        frame.attach_body(spec.body(f"{name}/body"), _MOVED, "")
+        spec.delete(wrapper)
+    for group in (spec.bodies, spec.joints, spec.geoms, spec.sites, spec.actuators, spec.cameras):
+        for element in group:
+            if element.name.startswith(_MOVED):
+                element.name = element.name[len(_MOVED) :]
+    for actuator in spec.actuators:
+        if actuator.target.startswith(_MOVED):
+            actuator.target = actuator.target[len(_MOVED) :]
 
 
 def env_xml(config: EnvConfig) -> str:
