@@ -17,8 +17,14 @@ __version__ = "0.1.0"
 def __getattr__(name: str):
     # PettingZoo is imported only when the PettingZoo env is asked for.
     if name == "PursuitEnv":
-        from crs_mujoco.env import PursuitEnv
-
+        try:
+            from crs_mujoco.env import PursuitEnv
+        except ModuleNotFoundError as err:
+            if err.name not in ("pettingzoo", "gymnasium"):
+                raise
+            raise ImportError(
+                "PursuitEnv needs PettingZoo and Gymnasium: pip install 'crs-mujoco[pettingzoo]'"
+            ) from err
         return PursuitEnv
     raise AttributeError(f"module 'crs_mujoco' has no attribute {name!r}")
 

@@ -20,7 +20,7 @@ Order of one step (SPEC: One control step), for the agents in play at its start:
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
@@ -249,11 +249,10 @@ def transition(
     t = state.t + 1
     history = state.history.copy()
     history[np.arange(len(t)), ring_index(t, config.history_len)] = e_pos
-    moved = replace(state, t=t, pursuer_pos=p_pos, evader_pos=e_pos, history=history)
 
     # 3. Shaping from the new positions of everyone who moved (SPEC: statuses changed in
     # this step remove nobody from this computation).
-    perception = perceive_state(config, moved, e_moved)
+    perception = perceive(p_pos, e_pos, e_moved, history, t, config.rc, config.rd, config.tau)
     seen = perception.regime != MISSING
     n_seen = seen.sum(-1)
     dp = np.where(seen, perception.distance, 0.0).sum(-1) / np.maximum(n_seen, 1)

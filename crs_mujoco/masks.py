@@ -21,6 +21,8 @@ import numpy as np
 
 from crs_mujoco.moves import EVADER_MOVES, HOVER, PURSUER_MOVES
 
+_FAR = np.iinfo(np.int64).max
+"""Squared distance that ranks after every real one (missing evader, pursuer out of play)."""
 COSINE_TOLERANCE = 1e-9
 """Moves whose cosine with v is within this of the best are all allowed ('paper')."""
 
@@ -36,6 +38,13 @@ class Aim(NamedTuple):
     """(B, N) int64: index of the evader aimed at / pursuer fled (-1 without aim)."""
 
 
+def _pick(vectors: np.ndarray, index: np.ndarray) -> np.ndarray:
+    """vectors: (B, N, K, 2), index: (B, N) into K. Returns (B, N, 2)."""
+    B, N, K, _ = vectors.shape
+    flat = vectors.reshape(B * N, K, 2)
+    return flat[np.arange(B * N), index.reshape(-1)].reshape(B, N, 2)
+
+
 def pursuer_aim(own_pos: np.ndarray, perceived_pos: np.ndarray, perceived_dist: np.ndarray) -> Aim:
     """Nearest perceived evader (ties: lowest index).
 
@@ -46,11 +55,10 @@ def pursuer_aim(own_pos: np.ndarray, perceived_pos: np.ndarray, perceived_dist: 
     # Exact integer squares decide ties; missing evaders are pushed past every real one.
     d2 = (diff * diff).sum(-1)
     seen = np.isfinite(perceived_dist)
-    d2 = np.where(seen, d2, np.iinfo(np.int64).max)
+    d2 = np.where(seen, d2, _FAR)
     target = d2.argmin(axis=-1)
     has_aim = seen.any(axis=-1)
-    vector = np.take_along_axis(diff, target[..., None, None], axis=2)[:, :, 0]
-    vector = vector * has_aim[..., None]
+    vector = _pick(diff, target) * has_aim[..., None]
     return Aim(vector, has_aim, np.where(has_aim, target, -1))
 
 
@@ -61,11 +69,10 @@ def evader_aim(own_pos: np.ndarray, pursuer_pos: np.ndarray, pursuer_in_play: np
     """
     away = own_pos[:, :, None, :] - pursuer_pos[:, None, :, :]  # (B, NE, NP, 2)
     d2 = (away * away).sum(-1)
-    d2 = np.where(pursuer_in_play[:, None, :], d2, np.iinfo(np.int64).max)
+    d2 = np.where(pursuer_in_play[:, None, :], d2, _FAR)
     target = d2.argmin(axis=-1)
     has_aim = np.broadcast_to(pursuer_in_play.any(axis=-1)[:, None], target.shape)
-    vector = np.take_along_axis(away, target[..., None, None], axis=2)[:, :, 0]
-    vector = vector * has_aim[..., None]
+    vector = _pick(away, target) * has_aim[..., None]
     return Aim(vector, has_aim, np.where(has_aim, target, -1))
 
 

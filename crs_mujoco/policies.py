@@ -13,6 +13,8 @@ import numpy as np
 from crs_mujoco.masks import Aim
 from crs_mujoco.moves import HOVER
 
+_WORST = np.iinfo(np.int64).min
+
 
 def greedy(aim: Aim, mask: np.ndarray, table: np.ndarray, flee: bool) -> np.ndarray:
     """Greedy rule moves.
@@ -26,7 +28,7 @@ def greedy(aim: Aim, mask: np.ndarray, table: np.ndarray, flee: bool) -> np.ndar
     after = v + table if flee else v - table
     d2 = (after * after).sum(-1)  # exact integers, so ties are exact
     score = d2 if flee else -d2
-    score = np.where(mask, score, np.iinfo(np.int64).min)
+    score = np.where(mask, score, _WORST)
     choice = score.argmax(axis=-1)
     return np.where(aim.has_aim, choice, HOVER)
 

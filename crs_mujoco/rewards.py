@@ -16,8 +16,8 @@ def pursuer_shaping(dp: np.ndarray, any_seen: np.ndarray, rc: float, rd: float) 
     (rc - DP)/rc if DP <= rc; -(DP - rc)/(rd - rc) if rc < DP <= rd; else -(rd - rc)/rc.
     """
     far = -(rd - rc) / rc
-    with np.errstate(divide="ignore", invalid="ignore"):
-        mid = -(dp - rc) / (rd - rc) if rd > rc else np.full_like(dp, far)
+    # With rd == rc the middle band is empty, so its formula is never used.
+    mid = -(dp - rc) / (rd - rc) if rd > rc else far
     out = np.where(dp <= rc, (rc - dp) / rc, np.where(dp <= rd, mid, far))
     return np.where(any_seen, out, far)
 
@@ -30,8 +30,7 @@ def evader_shaping(de: np.ndarray, any_pursuer: np.ndarray, rc: float, rd: float
     -(rc - DE)/rc if DE <= rc; (DE - rc)/(rd - rc) if rc < DE <= rd; else (rd - rc)/rc.
     """
     far = (rd - rc) / rc
-    with np.errstate(divide="ignore", invalid="ignore"):
-        mid = (de - rc) / (rd - rc) if rd > rc else np.full_like(de, far)
+    mid = (de - rc) / (rd - rc) if rd > rc else far
     out = np.where(de <= rc, -(rc - de) / rc, np.where(de <= rd, mid, far))
     return np.where(any_pursuer, out, far)
 

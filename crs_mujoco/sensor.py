@@ -78,8 +78,7 @@ def perceive(
     position = np.where(fresh[..., None], evader_pos[:, None], p)
     position = np.where(delayed[..., None], stale[:, None], position)
     seen = fresh | delayed
-    regime = np.full(true_d.shape, MISSING, dtype=np.int8)
-    regime[fresh] = FRESH
-    regime[delayed] = DELAYED
+    # fresh and delayed exclude each other: MISSING - 2 fresh - delayed picks the regime.
+    regime = (MISSING - 2 * fresh - delayed).astype(np.int8)
     dist = np.where(seen, np.where(fresh, true_d, distance(p, stale[:, None])), np.inf)
     return Perception(regime, position, dist)
