@@ -8,6 +8,7 @@ the field, the value and what is allowed.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import numbers
 from dataclasses import dataclass
@@ -30,6 +31,38 @@ def _is_real(value: Any) -> bool:
 
 def _fail(name: str, value: Any, allowed: str) -> None:
     raise ValueError(f"EnvConfig.{name}={value!r} is invalid: {allowed}")
+
+
+@functools.lru_cache(maxsize=256)
+def _most_band_cells(L: int, W: int, lo: float, hi: float) -> int:
+    """The largest number of inside cells at a distance d, lo < d <= hi, from one inside cell.
+
+    Only a cell's distances to the edges (up to the band's reach) matter, so it is enough
+    to try coordinates within `reach + 1` of each edge and one interior coordinate.
+    """
+    import numpy as np
+
+    reach = int(math.floor(hi))
+    axis = np.arange(-reach, reach + 1)
+    off = np.stack(np.meshgrid(axis, axis, indexing="ij"), -1).reshape(-1, 2)
+    d = np.sqrt((off * off).sum(-1))
+    off = off[(d > lo) & (d <= hi)]
+    if len(off) == 0:
+        return 0
+
+    def coords(n: int) -> np.ndarray:
+        near = np.arange(1, n)
+        keep = (near <= reach + 1) | (near >= n - 1 - reach)
+        interior = near[~keep][:1]
+        return np.concatenate([near[keep], interior])
+
+    xs, ys = coords(L), coords(W)
+    px = xs[:, None] + off[None, :, 0]  # (X, K)
+    py = ys[:, None] + off[None, :, 1]  # (Y, K)
+    ok_x = (px > 0) & (px < L)
+    ok_y = (py > 0) & (py < W)
+    counts = ok_x.astype(np.int64) @ ok_y.T.astype(np.int64)  # (X, Y): cells inside per start
+    return int(counts.max())
 
 
 @dataclass(frozen=True)
@@ -118,16 +151,7 @@ class EnvConfig:
                 f"{inside_cells} inside cells cannot hold {self.n_agents} agents on distinct cells",
             )
         lo, hi = self.start_band
-        reach = int(math.floor(hi))
-        # The centre cell has the most room; if its band cannot hold the pursuers of one
-        # evader, no cell can.
-        cx, cy = L // 2, W // 2
-        room = 0
-        for dx in range(-reach, reach + 1):
-            for dy in range(-reach, reach + 1):
-                d = math.sqrt(dx * dx + dy * dy)
-                if lo < d <= hi and 0 < cx + dx < L and 0 < cy + dy < W:
-                    room += 1
+        room = _most_band_cells(L, W, lo, hi)
         need = -(-self.n_pursuers // self.n_evaders)
         if room < need:
             band = f"({lo:g}, {hi:g}]"

@@ -1,0 +1,172 @@
+"""Start positions (SPEC: Initial positions): band offsets and the sampler."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from crs_mujoco.config import EnvConfig
+from crs_mujoco.starts import StartSampler, band_offsets
+
+
+def offsets_set(lo, hi) -> set[tuple[int, int]]:
+    out = band_offsets(lo, hi)
+    assert out.dtype == np.int64
+    assert out.ndim == 2 and out.shape[1] == 2
+    as_set = {tuple(o) for o in out.tolist()}
+    assert len(as_set) == len(out)  # no duplicates
+    return as_set
+
+
+def brute_force(lo, hi) -> set[tuple[int, int]]:
+    r = int(hi) + 2
+    return {
+        (dx, dy)
+        for dx in range(-r, r + 1)
+        for dy in range(-r, r + 1)
+        if lo < math.sqrt(dx * dx + dy * dy) <= hi
+    }
+
+
+# ---------------------------------------------------------------- band_offsets
+
+
+def test_band_offsets_small_disks_by_hand():
+    assert offsets_set(0.0, 1.0) == {(1, 0), (-1, 0), (0, 1), (0, -1)}
+    assert offsets_set(0.0, 1.5) == {
+        (1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1)
+    }  # fmt: skip
+    assert offsets_set(1.0, 1.5) == {(1, 1), (1, -1), (-1, 1), (-1, -1)}
+    assert offsets_set(1.0, 2.0) == {
+        (1, 1), (1, -1), (-1, 1), (-1, -1), (2, 0), (-2, 0), (0, 2), (0, -2)
+    }  # fmt: skip
+    assert offsets_set(0.0, 0.5) == set()
+
+
+def test_band_offsets_scenario_1_thresholds():
+    s1 = offsets_set(0.0, 10.0)
+    assert (0, 0) not in s1  # d = 0 is not in (0, rc]
+    assert {(6, 8), (-8, 6), (10, 0), (0, -10), (1, 0)} <= s1  # d == rc included
+    assert (7, 8) not in s1 and (10, 1) not in s1  # just above rc
+    # Gauss circle: 317 lattice points with x^2 + y^2 <= 100, minus the origin.
+    assert len(s1) == 316
+
+
+def test_band_offsets_scenario_2_thresholds():
+    s2 = offsets_set(10.0, 20.0)
+    assert (6, 8) not in s2 and (10, 0) not in s2  # d == rc excluded (lower end open)
+    assert (7, 8) in s2 and (10, 1) in s2  # just above rc
+    assert {(12, 16), (-16, 12), (20, 0), (0, -20)} <= s2  # d == rd included
+    assert (12, 17) not in s2 and (20, 1) not in s2  # just above rd
+    # 1257 points with x^2 + y^2 <= 400 minus the 317 with x^2 + y^2 <= 100.
+    assert len(s2) == 1257 - 317
+
+
+@pytest.mark.parametrize(
+    "lo, hi", [(0.0, 10.0), (10.0, 20.0), (0.0, math.sqrt(50.0)), (2.5, 7.3), (3.0, 3.0)]
+)
+def test_band_offsets_match_brute_force(lo, hi):
+    assert offsets_set(lo, hi) == brute_force(lo, hi)
+
+
+# ---------------------------------------------------------------- sampler
+
+
+def draws(cfg: EnvConfig, n: int, seed: int = 0):
+    sampler = StartSampler(cfg)
+    rng = np.random.default_rng(seed)
+    return [sampler.sample(rng) for _ in range(n)]
+
+
+def check_positions(cfg: EnvConfig, pursuers, evaders):
+    L, W = cfg.arena_size
+    assert pursuers.shape == (cfg.n_pursuers, 2) and pursuers.dtype == np.int64
+    assert evaders.shape == (cfg.n_evaders, 2) and evaders.dtype == np.int64
+    cells = np.concatenate([pursuers, evaders])
+    assert ((cells[:, 0] > 0) & (cells[:, 0] < L) & (cells[:, 1] > 0) & (cells[:, 1] < W)).all()
+    assert len({tuple(c) for c in cells.tolist()}) == len(cells)  # all distinct
+    lo, hi = cfg.start_band
+    for i, p in enumerate(pursuers):
+        e = evaders[i % cfg.n_evaders]  # pursuer i is assigned evader i mod NE
+        d = math.dist(p.tolist(), e.tolist())
+        assert lo < d <= hi, (i, p, e, d)
+
+
+CONFIGS = [
+    EnvConfig(),
+    EnvConfig(scenario=2),
+    EnvConfig(arena_size=(20, 12), n_pursuers=5, n_evaders=2, rc=3.0, rd=6.0),
+    EnvConfig(arena_size=(20, 12), n_pursuers=5, n_evaders=2, rc=3.0, rd=6.0, scenario=2),
+    EnvConfig(arena_size=(6, 6), n_pursuers=3, n_evaders=3, rc=1.0, rd=1.5, scenario=2),
+    EnvConfig(arena_size=(8, 5), n_pursuers=4, n_evaders=1, rc=1.0, rd=2.0),
+]
+
+
+@pytest.mark.parametrize("cfg", CONFIGS, ids=lambda c: f"{c.arena_size}-s{c.scenario}")
+def test_sampler_respects_band_arena_and_distinctness(cfg):
+    for pursuers, evaders in draws(cfg, 200, seed=11):
+        check_positions(cfg, pursuers, evaders)
+
+
+def test_scenario_bands_are_used_at_their_ends():
+    # Band (1, 2] in a roomy arena: over many draws both d = sqrt(2) and d = 2 occur,
+    # and d = 1 (the excluded lower end) never does.
+    cfg = EnvConfig(arena_size=(30, 30), n_pursuers=1, n_evaders=1, rc=1.0, rd=2.0, scenario=2)
+    seen = set()
+    for pursuers, evaders in draws(cfg, 300, seed=3):
+        seen.add(int(((pursuers[0] - evaders[0]) ** 2).sum()))
+    assert seen == {2, 4}
+
+
+def test_same_seed_same_positions():
+    cfg = EnvConfig(arena_size=(20, 12), n_pursuers=5, n_evaders=2, rc=3.0, rd=6.0)
+    a = draws(cfg, 20, seed=99)
+    b = draws(cfg, 20, seed=99)
+    c = draws(cfg, 20, seed=100)
+    for (pa, ea), (pb, eb) in zip(a, b, strict=True):
+        assert pa.tolist() == pb.tolist() and ea.tolist() == eb.tolist()
+    assert any(pa.tolist() != pc.tolist() for (pa, _), (pc, _) in zip(a, c, strict=True))
+
+
+def test_evader_cells_uniform_over_small_arena():
+    # 6 x 6 arena: 25 inside cells. Band (0, 1.5]: even a corner cell has 3 free
+    # neighbours for the 2 pursuers, so no draw is ever rejected and the evader's cell
+    # should be uniform over the 25 cells.
+    cfg = EnvConfig(arena_size=(6, 6), n_pursuers=2, n_evaders=1, rc=1.5, rd=3.0)
+    n = 5000
+    evaders = np.array([e[0] for _, e in draws(cfg, n, seed=2024)])
+    index = (evaders[:, 0] - 1) * 5 + (evaders[:, 1] - 1)
+    counts = np.bincount(index, minlength=25)
+    assert len(counts) == 25 and counts.min() > 0
+    expected = n / 25
+    chi2 = ((counts - expected) ** 2 / expected).sum()
+    # df = 24: mean 24, P(chi2 > 60) ~ 5e-5. A sampler that, say, never used the border
+    # (16 of 25 cells) would give chi2 in the thousands.
+    assert chi2 < 60, (chi2, counts.reshape(5, 5))
+
+
+def test_pursuer_cell_uniform_over_the_band():
+    # One pursuer, evader away from the border: the pursuer is uniform over the 8 cells of
+    # band (0, 1.5] around it.
+    cfg = EnvConfig(arena_size=(6, 6), n_pursuers=1, n_evaders=1, rc=1.5, rd=3.0)
+    offsets = []
+    for pursuers, evaders in draws(cfg, 6000, seed=5):
+        e = evaders[0]
+        if 2 <= e[0] <= 4 and 2 <= e[1] <= 4:
+            offsets.append(tuple((pursuers[0] - e).tolist()))
+    table = sorted(brute_force(0.0, 1.5))
+    counts = np.array([offsets.count(o) for o in table])
+    assert counts.sum() == len(offsets)  # every offset is in the band
+    expected = len(offsets) / 8
+    chi2 = ((counts - expected) ** 2 / expected).sum()
+    assert chi2 < 30, (chi2, dict(zip(table, counts.tolist(), strict=True)))  # df = 7
+
+
+def test_second_pursuer_avoids_first():
+    # Band (0, 1]: 4 neighbours. With 4 pursuers on one evader they must take all four.
+    cfg = EnvConfig(arena_size=(20, 20), n_pursuers=4, n_evaders=1, rc=1.0, rd=2.0)
+    for pursuers, evaders in draws(cfg, 50, seed=8):
+        offsets = {tuple(o) for o in (pursuers - evaders[0]).tolist()}
+        assert offsets == {(1, 0), (-1, 0), (0, 1), (0, -1)}
