@@ -19,6 +19,7 @@ import ctypes
 import gc
 import math
 import os
+import re
 import sys
 from pathlib import Path
 
@@ -140,7 +141,42 @@ def env_spec(config: EnvConfig) -> mujoco.MjSpec:
     # dm_control's schema lacks the camera's `orthographic` attribute, so it is set here.
     spec.camera(TOP_CAMERA).proj = mujoco.mjtProjection.mjPROJ_ORTHOGRAPHIC
     _drop_attachment_bodies(spec, agent_names(config))
+    _bake_defaults(spec)
     return spec
+
+
+def _bake_defaults(spec: mujoco.MjSpec) -> None:
+    """Drop the default classes once their values are in the elements.
+
+    MjSpec resolves every element's attributes from its class when it is parsed, so the
+    classes are only bookkeeping afterwards; dm_control's namespacing makes nine of them
+    per env, which would be copied into every tile (about 120 KB each).
+    """
+    main = spec.default
+    for group in (
+        spec.bodies,
+        spec.joints,
+        spec.geoms,
+        spec.sites,
+        spec.actuators,
+        spec.cameras,
+        spec.lights,
+        spec.materials,
+    ):
+        for element in group:
+            element.classname = main
+    for body in spec.bodies:
+        body.childclass = ""
+    # Children are listed after their parents: delete from the end.
+    for name in reversed(_class_names(spec)):
+        default = spec.find_default(name)
+        if default is not None and name != main.name:
+            spec.delete(default)
+
+
+def _class_names(spec: mujoco.MjSpec) -> list[str]:
+    """Names of the spec's default classes, from its MJCF (MjSpec has no list of them)."""
+    return re.findall(r'<default class="([^"]*)"', spec.to_xml())
 
 
 _MOVED = "moved__"
