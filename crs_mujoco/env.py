@@ -184,7 +184,10 @@ class PursuitEnv(ParallelEnv):
             import mujoco
 
             self._renderer = mujoco.Renderer(self.core.physics.model, 480, 480)
-        self._renderer.update_scene(self.core.physics.data, camera=self.core.physics.camera_name(0))
+        physics = self.core.physics
+        # qpos holds the current lattice positions; body poses follow from them.
+        physics.update_kinematics()
+        self._renderer.update_scene(physics.data, camera=physics.camera_name(0))
         return self._renderer.render()
 
     def close(self) -> None:

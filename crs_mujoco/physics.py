@@ -319,6 +319,10 @@ class TiledPhysics:
         """Write lattice positions (B, N, 2) int64 into qpos exactly."""
         self.qpos[...] = positions
 
+    def update_kinematics(self) -> None:
+        """Recompute body poses from qpos (for rendering; mj_step's own pass precedes the snap)."""
+        mujoco.mj_kinematics(self.model, self.data)
+
     def camera_name(self, env: int) -> str:
         """Name of env `env`'s top-down camera in the tiled model."""
         return f"block_{env // TILE_BLOCK}/env_{env}/{TOP_CAMERA}"
