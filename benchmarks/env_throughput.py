@@ -1,0 +1,540 @@
+"""Environment throughput and memory of crs_mujoco, side by side with PettingZoo SISL pursuit.
+
+Measured in one run, so that the figures share the machine's state (a shared 2-core
+machine drifts from minute to minute):
+
+1. `BatchedPursuit(EnvConfig(), n)` at n = 1, 64 and 1024 envs, random moves
+   (uniform over all moves, pre-generated outside the timed loop), MuJoCo in the loop.
+2. `PursuitEnv(EnvConfig())`, the PettingZoo `ParallelEnv` over one env, uniform random
+   moves, reset whenever `env.agents` is empty.
+3. The peer, PettingZoo SISL `pursuit_v5.parallel_env` on a 100 x 100 grid with 2
+   pursuers and 1 evader, uniform random moves, reset whenever `env.agents` is empty.
+4. Memory of a fresh subprocess that builds `BatchedPursuit(EnvConfig(tau=10), 1024)`,
+   resets it and runs 200 steps (VmRSS and peak VmHWM from /proc/self/status).
+
+Each timed benchmark is warmed up, then timed over a fixed number of steps; the
+repeats are interleaved (repeat r of every benchmark runs before repeat r + 1 of any),
+and the median is reported. env-steps/s = num_envs * steps / seconds.
+
+Run:  MUJOCO_GL=egl .venv/bin/python benchmarks/env_throughput.py [--quick] [--json PATH]
+"""
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+BATCHED_SIZES = (1, 64, 1024)
+"""num_envs of the BatchedPursuit benchmarks."""
+FULL_STEPS = {
+    "batched_1": 4000,
+    "batched_64": 4000,
+    "batched_1024": 500,
+    "pursuit_env": 8000,
+    "sisl": 8000,
+}
+"""Timed steps per repeat (about 3 s each on a 2-core machine)."""
+FULL_REPEATS = 5
+QUICK_DIVISOR = 10
+QUICK_REPEATS = 2
+WARMUP_MIN_STEPS = 150
+"""Fewest warm-up steps: one episode (EnvConfig().max_steps, SISL's max_cycles)."""
+PROFILE_STEPS = 300
+"""Steps of BatchedPursuit(1024) under cProfile with --profile (a third of it with --quick)."""
+
+TARGET_BATCHED_1024 = 300_000.0
+"""env-steps/s BatchedPursuit must reach at 1024 envs (about 100x SISL)."""
+TARGET_MEMORY_MB = 200.0
+"""Resident set size allowed for 1024 envs with tau <= 10."""
+
+MEMORY_PROBE_ENVS = 1024
+MEMORY_PROBE_TAU = 10
+MEMORY_PROBE_STEPS = 200
+
+SISL_KWARGS = {
+    "x_size": 100,
+    "y_size": 100,
+    "n_pursuers": 2,
+    "n_evaders": 1,
+    "max_cycles": 150,
+    "render_mode": None,
+}
+"""pursuit_v5.parallel_env arguments: the CRS defaults (100 x 100 arena, 2 v 1, 150 steps);
+the rest (obs_range=7, n_catch=2, surround=True, ...) are SISL's defaults."""
+
+
+# -- helpers --------------------------------------------------------------------------
+def _set_gl() -> None:
+    os.environ.setdefault("MUJOCO_GL", "egl")
+
+
+def proc_status_mb() -> dict[str, float]:
+    """VmRSS and VmHWM of this process in MB (MiB), from /proc/self/status."""
+    out: dict[str, float] = {}
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                key, _, value = line.partition(":")
+                if key in ("VmRSS", "VmHWM"):
+                    out[key] = int(value.split()[0]) / 1024.0  # kB -> MB
+    except OSError:
+        pass
+    return out
+
+
+def machine_info() -> dict[str, Any]:
+    import mujoco
+    import numpy as np
+
+    info: dict[str, Any] = {
+        "cpu_count": os.cpu_count(),
+        "cpus_usable": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None,
+        "cpu_model": None,
+        "platform": platform.platform(),
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "mujoco": mujoco.__version__,
+        "pettingzoo": None,
+        "loadavg_start": list(os.getloadavg()) if hasattr(os, "getloadavg") else None,
+        "MUJOCO_GL": os.environ.get("MUJOCO_GL"),
+    }
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    info["cpu_model"] = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    try:
+        import pettingzoo
+
+        info["pettingzoo"] = pettingzoo.__version__
+    except ImportError:
+        pass
+    info["git"] = git_state()
+    return info
+
+
+def git_state() -> str | None:
+    """The commit of the checkout, with '+dirty' when crs_mujoco/ has uncommitted changes."""
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    try:
+        head = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"],
+            cwd=root,
+            capture_output=True,
+            text=True,
+            timeout=10,
+        )
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--", "crs_mujoco"],
+            cwd=root,
+            capture_output=True,
+            text=True,
+            timeout=10,
+        )
+    except (OSError, subprocess.TimeoutExpired):
+        return None
+    if head.returncode != 0:
+        return None
+    return head.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")
+
+
+@dataclass
+class Bench:
+    """One timed benchmark: `run()` advances `steps` steps and returns the seconds taken."""
+
+    key: str
+    name: str
+    num_envs: int
+    steps: int
+    run: Callable[[], float]
+    warmup: Callable[[], Any]
+    build_s: float | None = None
+    seconds: list[float] = field(default_factory=list)
+
+    def rates(self) -> list[float]:
+        return [self.num_envs * self.steps / s for s in self.seconds]
+
+    def summary(self) -> dict[str, Any]:
+        rates = self.rates()
+        return {
+            "name": self.name,
+            "num_envs": self.num_envs,
+            "steps": self.steps,
+            "repeats": len(self.seconds),
+            "build_s": self.build_s,
+            "seconds": self.seconds,
+            "env_steps_per_s": rates,
+            "median_env_steps_per_s": statistics.median(rates) if rates else None,
+        }
+
+
+# -- benchmarks -----------------------------------------------------------------------
+def make_batched(num_envs: int, steps: int, warmup_steps: int, seed: int) -> Bench:
+    import numpy as np
+
+    from crs_mujoco import BatchedPursuit, EnvConfig
+    from crs_mujoco.moves import N_EVADER_MOVES, N_PURSUER_MOVES
+
+    cfg = EnvConfig()
+    t0 = time.perf_counter()
+    env = BatchedPursuit(cfg, num_envs)
+    build_s = time.perf_counter() - t0
+    env.reset(seed=seed)
+    rng = np.random.default_rng(seed)
+    n = max(steps, warmup_steps)
+    pa = rng.integers(0, N_PURSUER_MOVES, (n, num_envs, cfg.n_pursuers), dtype=np.int64)
+    ea = rng.integers(0, N_EVADER_MOVES, (n, num_envs, cfg.n_evaders), dtype=np.int64)
+
+    def advance(count: int) -> float:
+        step = env.step
+        t = time.perf_counter()
+        for s in range(count):
+            step(pa[s], ea[s])
+        return time.perf_counter() - t
+
+    return Bench(
+        key=f"batched_{num_envs}",
+        name=f"BatchedPursuit ({num_envs} env{'s' if num_envs > 1 else ''})",
+        num_envs=num_envs,
+        steps=steps,
+        run=lambda: advance(steps),
+        warmup=lambda: advance(warmup_steps),
+        build_s=build_s,
+    )
+
+
+def _parallel_loop(env, steps: int, warmup_steps: int, seed: int, reset_seed: int):
+    """(run, warmup) for a PettingZoo ParallelEnv with uniform random moves, pre-generated."""
+    import numpy as np
+
+    agents = list(env.possible_agents)
+    sizes = np.array([env.action_space(a).n for a in agents])
+    rng = np.random.default_rng(seed)
+    n = max(steps, warmup_steps)
+    actions = (rng.random((n, len(agents))) * sizes).astype(np.int64).tolist()
+    index = {a: j for j, a in enumerate(agents)}
+    env.reset(seed=reset_seed)
+
+    def advance(count: int) -> float:
+        t = time.perf_counter()
+        for s in range(count):
+            row = actions[s]
+            env.step({a: row[index[a]] for a in env.agents})
+            if not env.agents:
+                env.reset()
+        return time.perf_counter() - t
+
+    return (lambda: advance(steps)), (lambda: advance(warmup_steps))
+
+
+def make_pursuit_env(steps: int, warmup_steps: int, seed: int) -> Bench:
+    from crs_mujoco import EnvConfig, PursuitEnv
+
+    t0 = time.perf_counter()
+    env = PursuitEnv(EnvConfig())
+    build_s = time.perf_counter() - t0
+    run, warmup = _parallel_loop(env, steps, warmup_steps, seed, reset_seed=seed)
+    return Bench("pursuit_env", "PursuitEnv (PettingZoo, 1 env)", 1, steps, run, warmup, build_s)
+
+
+def make_sisl(steps: int, warmup_steps: int, seed: int) -> Bench:
+    """The peer; raises ImportError (or whatever SISL raises) when it cannot be built."""
+    from pettingzoo.sisl import pursuit_v5
+
+    t0 = time.perf_counter()
+    env = pursuit_v5.parallel_env(**SISL_KWARGS)
+    build_s = time.perf_counter() - t0
+    run, warmup = _parallel_loop(env, steps, warmup_steps, seed, reset_seed=seed)
+    return Bench("sisl", "SISL pursuit_v5 (peer, 1 env)", 1, steps, run, warmup, build_s)
+
+
+# -- memory ---------------------------------------------------------------------------
+def memory_probe() -> dict[str, Any]:
+    """Run in a fresh process: build 1024 envs (tau=10), reset, 200 steps; RSS figures in MB."""
+    _set_gl()
+    out: dict[str, Any] = {"start": proc_status_mb()}
+    import numpy as np
+
+    from crs_mujoco import BatchedPursuit, EnvConfig
+    from crs_mujoco.moves import N_EVADER_MOVES, N_PURSUER_MOVES
+
+    out["after_import"] = proc_status_mb()
+    cfg = EnvConfig(tau=MEMORY_PROBE_TAU)
+    t0 = time.perf_counter()
+    env = BatchedPursuit(cfg, MEMORY_PROBE_ENVS)
+    out["build_s"] = time.perf_counter() - t0
+    out["after_build"] = proc_status_mb()
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    shape_p = (MEMORY_PROBE_ENVS, cfg.n_pursuers)
+    shape_e = (MEMORY_PROBE_ENVS, cfg.n_evaders)
+    for _ in range(MEMORY_PROBE_STEPS):
+        env.step(
+            rng.integers(0, N_PURSUER_MOVES, shape_p), rng.integers(0, N_EVADER_MOVES, shape_e)
+        )
+    out["after_steps"] = proc_status_mb()
+    out.update(num_envs=MEMORY_PROBE_ENVS, tau=MEMORY_PROBE_TAU, steps=MEMORY_PROBE_STEPS)
+    return out
+
+
+def run_memory_probe() -> dict[str, Any]:
+    """The memory probe in a subprocess, so that this process's allocations don't count."""
+    cmd = [sys.executable, os.path.abspath(__file__), "--memory-probe"]
+    env = dict(os.environ)
+    env.setdefault("MUJOCO_GL", "egl")
+    try:
+        proc = subprocess.run(
+            cmd, capture_output=True, text=True, timeout=600, env=env, check=False
+        )
+    except (OSError, subprocess.TimeoutExpired) as exc:
+        return {"error": f"{type(exc).__name__}: {exc}"}
+    lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("{")]
+    if proc.returncode != 0 or not lines:
+        tail = (proc.stderr or proc.stdout).strip().splitlines()[-5:]
+        return {"error": f"memory probe exited {proc.returncode}: " + " | ".join(tail)}
+    return json.loads(lines[-1])
+
+
+# -- report ---------------------------------------------------------------------------
+def _fmt_rate(x: float | None) -> str:
+    return "n/a" if x is None else f"{x:,.0f}"
+
+
+def _verdict(ok: bool | None) -> str:
+    return "SKIP" if ok is None else ("PASS" if ok else "FAIL")
+
+
+def evaluate(results: dict[str, Any], memory: dict[str, Any]) -> list[dict[str, Any]]:
+    """The targets, each with its measured value and PASS / FAIL / SKIP."""
+    med = {k: v["median_env_steps_per_s"] for k, v in results.items()}
+    sisl = med.get("sisl")
+    b1024 = med.get("batched_1024")
+    penv = med.get("pursuit_env")
+    targets = []
+    ratio = f" ({b1024 / sisl:.0f}x SISL)" if sisl and b1024 else ""
+    targets.append(
+        {
+            "target": f"BatchedPursuit at 1024 envs >= {TARGET_BATCHED_1024:,.0f} env-steps/s (about 100x SISL)",
+            "measured": f"{_fmt_rate(b1024)} env-steps/s{ratio}",
+            "result": _verdict(None if b1024 is None else b1024 >= TARGET_BATCHED_1024),
+        }
+    )
+    targets.append(
+        {
+            "target": "PursuitEnv no slower than SISL",
+            "measured": (
+                f"{_fmt_rate(penv)} vs {_fmt_rate(sisl)} env-steps/s ({penv / sisl:.2f}x)"
+                if sisl and penv
+                else "SISL not measured"
+            ),
+            "result": _verdict(None if not (sisl and penv) else penv >= sisl),
+        }
+    )
+    rss = memory.get("after_steps", {}).get("VmRSS")
+    hwm = memory.get("after_steps", {}).get("VmHWM")
+    targets.append(
+        {
+            "target": f"RSS <= {TARGET_MEMORY_MB:.0f} MB for 1024 envs, tau=10 (VmRSS after reset + 200 steps)",
+            "measured": "n/a" if rss is None else f"{rss:.0f} MB",
+            "result": _verdict(None if rss is None else rss <= TARGET_MEMORY_MB),
+        }
+    )
+    targets.append(
+        {
+            "target": f"(info) peak RSS <= {TARGET_MEMORY_MB:.0f} MB (VmHWM, includes the model compile)",
+            "measured": "n/a" if hwm is None else f"{hwm:.0f} MB",
+            "result": _verdict(None if hwm is None else hwm <= TARGET_MEMORY_MB),
+        }
+    )
+    return targets
+
+
+def report(report_data: dict[str, Any]) -> str:
+    m = report_data["machine"]
+    lines = [
+        "## crs_mujoco environment throughput",
+        "",
+        f"machine: {m['cpu_count']} CPUs ({m['cpus_usable']} usable), {m['cpu_model']}; "
+        f"load average at start {', '.join(f'{x:.2f}' for x in m['loadavg_start'] or [])}, "
+        f"at end {', '.join(f'{x:.2f}' for x in m.get('loadavg_end') or [])}",
+        f"python {m['python']}, numpy {m['numpy']}, mujoco {m['mujoco']}, "
+        f"pettingzoo {m['pettingzoo']}, MUJOCO_GL={m['MUJOCO_GL']}; crs_mujoco at {m['git']}",
+        f"mode: {'quick' if report_data['quick'] else 'full'}; median of "
+        f"{report_data['repeats']} interleaved repeats; random uniform moves",
+        "",
+    ]
+    results = report_data["results"]
+    sisl = results.get("sisl", {}).get("median_env_steps_per_s")
+    lines += [
+        "| benchmark | envs | steps x repeats | build s | env-steps/s (median) | min - max | ratio to SISL |",
+        "|---|---:|---:|---:|---:|---:|---:|",
+    ]
+    for r in results.values():
+        med = r["median_env_steps_per_s"]
+        rates = r["env_steps_per_s"]
+        ratio = f"{med / sisl:.2f}x" if sisl else "n/a"
+        build = "" if r["build_s"] is None else f"{r['build_s']:.2f}"
+        lines.append(
+            f"| {r['name']} | {r['num_envs']} | {r['steps']} x {r['repeats']} | {build} | "
+            f"{_fmt_rate(med)} | {_fmt_rate(min(rates))} - {_fmt_rate(max(rates))} | {ratio} |"
+        )
+    if report_data.get("sisl_skipped"):
+        lines += ["", f"SISL peer SKIPPED: {report_data['sisl_skipped']}"]
+    lines.append("")
+    build_1024 = results.get("batched_1024", {}).get("build_s")
+    if build_1024 is not None:
+        lines.append(f"build time of the 1024-env model (EnvConfig()): {build_1024:.2f} s")
+    mem = report_data["memory"]
+    if "error" in mem:
+        lines.append(f"memory probe FAILED: {mem['error']}")
+    else:
+        lines.append(
+            f"memory (fresh subprocess, {mem['num_envs']} envs, tau={mem['tau']}, reset + "
+            f"{mem['steps']} steps): VmRSS {mem['after_steps']['VmRSS']:.0f} MB, peak VmHWM "
+            f"{mem['after_steps']['VmHWM']:.0f} MB; after import {mem['after_import']['VmRSS']:.0f} MB, "
+            f"after build {mem['after_build']['VmRSS']:.0f} MB; build {mem['build_s']:.2f} s"
+        )
+    lines += ["", "| target | measured | result |", "|---|---|---|"]
+    if report_data["quick"]:
+        lines.insert(-2, "quick mode: a smoke check only; judge the targets on a full run")
+        lines.insert(-2, "")
+    for t in report_data["targets"]:
+        lines.append(f"| {t['target']} | {t['measured']} | {t['result']} |")
+    if report_data.get("profile"):
+        lines += ["", "BatchedPursuit.step at 1024 envs, cProfile top 10 by own time:", "```"]
+        lines += [report_data["profile"].rstrip(), "```"]
+    return "\n".join(lines)
+
+
+def profile_batched(steps: int, seed: int) -> str:
+    """cProfile of `steps` BatchedPursuit(EnvConfig(), 1024) steps; top 10 by own time."""
+    import cProfile
+    import io
+    import pstats
+
+    bench = make_batched(1024, steps, warmup_steps=WARMUP_MIN_STEPS, seed=seed)
+    bench.warmup()
+    prof = cProfile.Profile()
+    prof.enable()
+    bench.run()
+    prof.disable()
+    buf = io.StringIO()
+    pstats.Stats(prof, stream=buf).strip_dirs().sort_stats("tottime").print_stats(10)
+    text = buf.getvalue()
+    start = text.find("   ncalls")
+    return text[start:] if start >= 0 else text
+
+
+# -- entry point ----------------------------------------------------------------------
+def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--quick", action="store_true", help="fewer steps and repeats (smoke check)")
+    p.add_argument("--json", metavar="PATH", help="write the figures to PATH as JSON")
+    p.add_argument("--repeats", type=int, default=None, help="timed repeats per benchmark")
+    p.add_argument("--seed", type=int, default=0, help="seed of the resets and random moves")
+    p.add_argument("--no-sisl", action="store_true", help="skip the SISL peer")
+    p.add_argument(
+        "--profile", action="store_true", help="also cProfile BatchedPursuit.step at 1024 envs"
+    )
+    p.add_argument("--memory-probe", action="store_true", help=argparse.SUPPRESS)
+    return p.parse_args(argv)
+
+
+def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
+    """Run the benchmarks, print the report and return the figures as a dict."""
+    args = parse_args(argv)
+    _set_gl()
+    if args.memory_probe:
+        result = memory_probe()
+        print(json.dumps(result), flush=True)
+        return result
+
+    quick = args.quick
+    repeats = args.repeats or (QUICK_REPEATS if quick else FULL_REPEATS)
+    steps = {k: max(1, v // QUICK_DIVISOR) if quick else v for k, v in FULL_STEPS.items()}
+
+    def warm(key: str) -> int:
+        # At least one episode length, so that the timed steps see the steady-state rate
+        # of episode ends and resets (the first max_steps steps after a reset see fewer).
+        return max(WARMUP_MIN_STEPS, steps[key] // 10)
+
+    print("machine:", flush=True)
+    machine = machine_info()
+    for k, v in machine.items():
+        print(f"  {k}: {v}", flush=True)
+
+    benches: list[Bench] = []
+    for n in BATCHED_SIZES:
+        key = f"batched_{n}"
+        print(f"building BatchedPursuit({n}) ...", flush=True)
+        benches.append(make_batched(n, steps[key], warm(key), args.seed))
+    print("building PursuitEnv ...", flush=True)
+    benches.append(make_pursuit_env(steps["pursuit_env"], warm("pursuit_env"), args.seed))
+    sisl_skipped = None
+    if args.no_sisl:
+        sisl_skipped = "--no-sisl given"
+    else:
+        print("building SISL pursuit_v5 ...", flush=True)
+        try:
+            benches.append(make_sisl(steps["sisl"], warm("sisl"), args.seed))
+        except Exception as exc:  # ImportError (pygame, pymunk missing) or a build failure
+            sisl_skipped = (
+                f"{type(exc).__name__}: {exc} (install it with "
+                f'`pip install "pettingzoo[sisl]"`, the `bench` extra)'
+            )
+            print(f"SISL peer SKIPPED: {sisl_skipped}", flush=True)
+
+    for b in benches:
+        b.warmup()
+    for r in range(repeats):
+        for b in benches:
+            b.seconds.append(b.run())
+            rate = b.num_envs * b.steps / b.seconds[-1]
+            print(f"  repeat {r + 1}/{repeats} {b.name}: {rate:,.0f} env-steps/s", flush=True)
+    results = {b.key: b.summary() for b in benches}
+    del benches  # free the 1024-env model before the probe and the profile
+
+    print("memory probe (subprocess) ...", flush=True)
+    memory = run_memory_probe()
+
+    profile = None
+    if args.profile:
+        print("profiling BatchedPursuit.step at 1024 envs ...", flush=True)
+        profile = profile_batched(PROFILE_STEPS // (3 if quick else 1), args.seed)
+
+    machine["loadavg_end"] = list(os.getloadavg()) if hasattr(os, "getloadavg") else None
+    data: dict[str, Any] = {
+        "machine": machine,
+        "quick": quick,
+        "repeats": repeats,
+        "seed": args.seed,
+        "sisl_kwargs": SISL_KWARGS,
+        "sisl_skipped": sisl_skipped,
+        "results": results,
+        "build_s_1024": results["batched_1024"]["build_s"],
+        "memory": memory,
+        "profile": profile,
+        "main_process_mb": proc_status_mb(),
+    }
+    data["targets"] = evaluate(results, memory)
+    print()
+    print(report(data), flush=True)
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(data, f, indent=2)
+        print(f"\nwrote {args.json}")
+    return data
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,424 @@
+"""`PursuitEnv`, the PettingZoo parallel env (SPEC: One control step, step 6).
+
+PettingZoo's own conformance suites run with warnings turned into errors; the rest pins
+the agents, spaces, infos, the life cycle of an agent that leaves play, truncation,
+action validation and rendering.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from gymnasium import spaces
+from pettingzoo.test import parallel_api_test, parallel_seed_test
+
+from crs_mujoco import BatchedPursuit, EnvConfig, PursuitEnv
+
+CONFIGS = {
+    "default": EnvConfig(),
+    "wall-halfplane": EnvConfig(boundary="wall", pursuer_mask="halfplane", evader_mask="halfplane"),
+    "3v2": EnvConfig(n_pursuers=3, n_evaders=2),
+}
+TERMS = {"reward/shaping", "reward/boundary", "reward/capture"}
+HOVER_ONLY_P = [0] * 8 + [1]
+HOVER_ONLY_E = [0] * 8 + [1] + [0] * 4
+
+
+def hover(env: PursuitEnv) -> dict:
+    return {a: 8 for a in env.agents}
+
+
+# -- conformance ----------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("name", list(CONFIGS))
+def test_pettingzoo_parallel_api(name):
+    cfg = CONFIGS[name]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        parallel_api_test(PursuitEnv(cfg), num_cycles=500)
+
+
+@pytest.mark.parametrize("name", list(CONFIGS))
+def test_pettingzoo_parallel_seed(name):
+    cfg = CONFIGS[name]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        parallel_seed_test(lambda: PursuitEnv(cfg), num_cycles=300)
+
+
+def test_env_is_a_thin_shell_over_one_batched_env():
+    cfg = CONFIGS["3v2"]
+    env, core = PursuitEnv(cfg), BatchedPursuit(cfg, 1, autoreset=False)
+    obs, _ = env.reset(seed=17)
+    core_obs, _ = core.reset(seed=17)
+    rng = np.random.default_rng(0)
+    for _ in range(40):
+        for a in env.agents:
+            role, k = a.split("_")
+            vec = (core_obs.pursuer if role == "pursuer" else core_obs.evader)[0, int(k)]
+            np.testing.assert_array_equal(obs[a]["observation"], vec)
+        if not env.agents:
+            break
+        pa = rng.integers(0, 9, (1, cfg.n_pursuers))
+        ea = rng.integers(0, 13, (1, cfg.n_evaders))
+        actions = {
+            a: int((pa if a.startswith("pursuer") else ea)[0, int(a.split("_")[1])])
+            for a in env.agents
+        }
+        obs, rewards, *_ = env.step(actions)
+        res = core.step(pa, ea)
+        core_obs = res.final_obs
+        for a, r in rewards.items():
+            role, k = a.split("_")
+            ref = res.pursuer_reward if role == "pursuer" else res.evader_reward
+            assert r == ref[0, int(k)]
+
+
+# -- agents and spaces ----------------------------------------------------------------
+
+
+def test_agents_and_spaces():
+    cfg = CONFIGS["3v2"]
+    env = PursuitEnv(cfg)
+    assert env.possible_agents == ["pursuer_0", "pursuer_1", "pursuer_2", "evader_0", "evader_1"]
+    obs, infos = env.reset(seed=0)
+    assert env.agents == env.possible_agents
+    assert set(obs) == set(infos) == set(env.possible_agents)
+    for agent in env.possible_agents:
+        pursuer = agent.startswith("pursuer")
+        n_moves = 9 if pursuer else 13
+        dim = 2 + 2 * (cfg.n_evaders if pursuer else cfg.n_pursuers)
+        assert env.action_space(agent) == spaces.Discrete(n_moves)
+        space = env.observation_space(agent)
+        assert isinstance(space, spaces.Dict)
+        assert set(space.spaces) == {"observation", "action_mask"}
+        assert space["observation"].shape == (dim,) and space["observation"].dtype == np.float32
+        assert space["action_mask"].shape == (n_moves,) and space["action_mask"].dtype == np.int8
+        o = obs[agent]
+        assert set(o) == {"observation", "action_mask"}
+        assert o["observation"].dtype == np.float32 and o["observation"].shape == (dim,)
+        assert o["action_mask"].dtype == np.int8 and o["action_mask"].shape == (n_moves,)
+        assert set(np.unique(o["action_mask"])) <= {0, 1}
+        assert space.contains(o)
+    with pytest.raises(ValueError, match="pursuer_3"):
+        env.action_space("pursuer_3")
+
+
+def test_observation_is_own_position_then_the_others_over_the_arena_size():
+    cfg = EnvConfig(arena_size=(50, 40), n_pursuers=2, n_evaders=1)
+    env = PursuitEnv(cfg)
+    obs, infos = env.reset(seed=4)
+    scale = np.array([50, 40])
+    e = np.array(infos["evader_0"]["position"])
+    p = [np.array(infos[f"pursuer_{i}"]["position"]) for i in range(2)]
+    # Scenario 1 starts within rc: both pursuers see the evader fresh.
+    for i in range(2):
+        np.testing.assert_allclose(
+            obs[f"pursuer_{i}"]["observation"],
+            np.concatenate([p[i], e]) / np.tile(scale, 2),
+            rtol=1e-6,
+        )
+    np.testing.assert_allclose(
+        obs["evader_0"]["observation"],
+        np.concatenate([e, p[0], p[1]]) / np.tile(scale, 3),
+        rtol=1e-6,
+    )
+
+
+# -- infos ----------------------------------------------------------------------------
+
+
+def check_infos(env, infos, rewards=None):
+    core = env.core.state
+    for agent in env.agents if rewards is None else rewards:
+        info = infos[agent]
+        role, k = agent.split("_")
+        expected_keys = {"position", "reward_terms"} | ({"sensor"} if role == "pursuer" else set())
+        assert set(info) == expected_keys
+        pos = (core.pursuer_pos if role == "pursuer" else core.evader_pos)[0, int(k)]
+        assert info["position"] == (int(pos[0]), int(pos[1]))
+        assert all(type(v) is int for v in info["position"])
+        assert set(info["reward_terms"]) == TERMS
+        if rewards is None:
+            assert all(v == 0.0 for v in info["reward_terms"].values())
+        else:
+            assert rewards[agent] == pytest.approx(sum(info["reward_terms"].values()), abs=1e-12)
+        if role == "pursuer":
+            sensor = info["sensor"]
+            assert len(sensor) == env.config.n_evaders
+            for j, entry in enumerate(sensor):
+                assert set(entry) == {"regime", "position"}
+                assert entry["regime"] in ("fresh", "delayed", "missing")
+                assert (entry["position"] is None) == (entry["regime"] == "missing")
+                if entry["regime"] == "fresh":
+                    assert entry["position"] == tuple(int(v) for v in core.evader_pos[0, j])
+                elif entry["regime"] == "delayed":
+                    assert all(type(v) is int for v in entry["position"])
+                yield entry["regime"]
+
+
+def test_infos_after_reset_and_step():
+    cfg = EnvConfig(arena_size=(40, 40), n_pursuers=3, n_evaders=2, scenario=2, max_steps=60)
+    env = PursuitEnv(cfg)
+    _, infos = env.reset(seed=3)
+    seen = set(check_infos(env, infos))
+    rng = np.random.default_rng(1)
+    for _ in range(60):
+        if not env.agents:
+            env.reset()
+        actions = {a: int(rng.integers(env.action_space(a).n)) for a in env.agents}
+        _, rewards, _, _, infos = env.step(actions)
+        assert set(infos) == set(rewards)
+        seen |= set(check_infos(env, infos, rewards))
+    assert seen == {"fresh", "delayed", "missing"}
+
+
+# -- agents leaving play --------------------------------------------------------------
+
+
+def walk_pursuer_0_out(env: PursuitEnv, seed: int):
+    """Reset with `seed`, then walk pursuer_0 to its nearest x-wall, everyone else hovering.
+
+    Returns (step index, step outputs) of the step in which it left, or None if the
+    episode ended otherwise first.
+    """
+    env.reset(seed=seed)
+    L = env.config.arena_size[0]
+    for n in range(1, 30):
+        x = env.core.state.pursuer_pos[0, 0, 0]
+        actions = hover(env) | {"pursuer_0": 3 if x < L / 2 else 1}
+        out = env.step(actions)
+        if "pursuer_0" not in env.agents:
+            return n, out
+        if not env.agents:
+            return None
+    return None
+
+
+def first_seed(predicate, limit=50):
+    seed = next((s for s in range(limit) if predicate(s)), None)
+    assert seed is not None
+    return seed
+
+
+CFG_SMALL = EnvConfig(arena_size=(20, 20), max_steps=60)
+
+
+def leaves_alone(s):
+    out = walk_pursuer_0_out(PursuitEnv(CFG_SMALL), s)
+    return out is not None and out[1][2] == {
+        "pursuer_0": True,
+        "pursuer_1": False,
+        "evader_0": False,
+    }
+
+
+def test_agent_leaving_play_gets_final_obs_then_disappears():
+    env = PursuitEnv(CFG_SMALL)
+    seed = first_seed(leaves_alone)
+    _, (obs, rewards, terms, truncs, infos) = walk_pursuer_0_out(env, seed)
+    assert (
+        set(obs)
+        == set(rewards)
+        == set(terms)
+        == set(truncs)
+        == set(infos)
+        == {
+            "pursuer_0",
+            "pursuer_1",
+            "evader_0",
+        }
+    )
+    assert terms == {"pursuer_0": True, "pursuer_1": False, "evader_0": False}
+    assert truncs == {"pursuer_0": False, "pursuer_1": False, "evader_0": False}
+    assert obs["pursuer_0"]["action_mask"].tolist() == HOVER_ONLY_P
+    assert env.observation_space("pursuer_0").contains(obs["pursuer_0"])
+    x, y = infos["pursuer_0"]["position"]
+    assert x in (0, -1, 20, 21)
+    # rc = 10, rd = 20: the boundary penalty is (20 - 10)/10.
+    assert infos["pursuer_0"]["reward_terms"]["reward/boundary"] == -1.0
+    assert rewards["pursuer_0"] == pytest.approx(sum(infos["pursuer_0"]["reward_terms"].values()))
+    assert env.agents == ["pursuer_1", "evader_0"]
+    # No observation after it: the next step returns nothing for it.
+    obs, rewards, terms, truncs, infos = env.step(hover(env))
+    for d in (obs, rewards, terms, truncs, infos):
+        assert set(d) == {"pursuer_1", "evader_0"}
+    # The evader no longer observes it: it is padded with the evader's own position.
+    o = obs["evader_0"]["observation"]
+    np.testing.assert_array_equal(o[2:4], o[0:2])
+
+
+def test_capture_terminates_every_agent():
+    env = PursuitEnv(EnvConfig())
+    env.reset(seed=0)
+    for _ in range(20):
+        pa, _ = env.core.rule_actions()
+        actions = {"pursuer_0": int(pa[0, 0]), "pursuer_1": int(pa[0, 1]), "evader_0": 8}
+        obs, rewards, terms, truncs, infos = env.step(actions)
+        if not env.agents:
+            break
+    assert env.agents == []
+    assert terms == dict.fromkeys(["pursuer_0", "pursuer_1", "evader_0"], True)
+    assert truncs == dict.fromkeys(["pursuer_0", "pursuer_1", "evader_0"], False)
+    assert infos["evader_0"]["reward_terms"]["reward/capture"] == -100.0
+    capturers = [
+        a
+        for a in ("pursuer_0", "pursuer_1")
+        if infos[a]["position"] == infos["evader_0"]["position"]
+    ]
+    assert capturers
+    for a in capturers:
+        assert infos[a]["reward_terms"]["reward/capture"] == 100.0
+    assert obs["evader_0"]["action_mask"].tolist() == HOVER_ONLY_E
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step({})
+
+
+def test_truncation_at_max_steps():
+    env = PursuitEnv(EnvConfig(max_steps=5))
+    env.reset(seed=2)
+    for t in range(1, 6):
+        assert len(env.agents) == 3
+        _, _, terms, truncs, _ = env.step(hover(env))
+        assert terms == dict.fromkeys(env.possible_agents, False)
+        assert truncs == dict.fromkeys(env.possible_agents, t == 5)
+    assert env.agents == []
+    env.reset()
+    assert env.agents == env.possible_agents
+
+
+def test_agent_leaving_in_the_truncation_step_is_terminated_not_truncated():
+    seed = first_seed(leaves_alone)
+    n, _ = walk_pursuer_0_out(PursuitEnv(CFG_SMALL), seed)
+    env = PursuitEnv(replace(CFG_SMALL, max_steps=n))
+    n_again, (_, _, terms, truncs, _) = walk_pursuer_0_out(env, seed)
+    assert n_again == n
+    assert terms == {"pursuer_0": True, "pursuer_1": False, "evader_0": False}
+    assert truncs == {"pursuer_0": False, "pursuer_1": True, "evader_0": True}
+    assert env.agents == []
+
+
+# -- bad actions ----------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "change, error, match",
+    [
+        ({"pursuer_1": None}, ValueError, r"pursuer_1"),
+        ({"evader_0": None}, ValueError, r"evader_0"),
+        ({"pursuer_0": 9}, ValueError, r"pursuer_0 = 9 .*0\.\.8"),
+        ({"pursuer_1": -1}, ValueError, r"pursuer_1 = -1 .*0\.\.8"),
+        ({"evader_0": 13}, ValueError, r"evader_0 = 13 .*0\.\.12"),
+        ({"evader_0": -2}, ValueError, r"evader_0 = -2 .*0\.\.12"),
+        ({"pursuer_0": 1.0}, TypeError, r"pursuer_0 must be an integer in 0\.\.8"),
+        ({"pursuer_0": True}, TypeError, r"pursuer_0"),
+        ({"evader_0": "3"}, TypeError, r"evader_0 must be an integer in 0\.\.12"),
+        ({"evader_0": np.float32(2)}, TypeError, r"evader_0"),
+        ({"pursuer_7": 0}, ValueError, r"pursuer_7"),
+        ({"agent_x": 0}, ValueError, r"agent_x"),
+    ],
+)
+def test_bad_actions_raise_naming_the_agent(change, error, match):
+    env = PursuitEnv(EnvConfig())
+    env.reset(seed=0)
+    actions = hover(env)
+    for agent, value in change.items():
+        if value is None:
+            del actions[agent]
+        else:
+            actions[agent] = value
+    with pytest.raises(error, match=match):
+        env.step(actions)
+    assert env.core.state.t[0] == 0
+    assert env.agents == env.possible_agents
+
+
+def test_numpy_integer_actions_are_accepted():
+    env = PursuitEnv(EnvConfig())
+    env.reset(seed=0)
+    env.step({"pursuer_0": np.int64(8), "pursuer_1": np.array(8), "evader_0": np.uint8(12)})
+    assert env.core.state.t[0] == 1
+
+
+# -- rendering ------------------------------------------------------------------------
+
+RENDER_CFG = EnvConfig(arena_size=(20, 20))
+
+
+def distinct_colours(frame: np.ndarray) -> int:
+    return len(np.unique(frame.reshape(-1, 3), axis=0))
+
+
+def test_render_mode_none_returns_none_and_bad_modes_are_refused():
+    env = PursuitEnv(EnvConfig())
+    env.reset(seed=0)
+    assert env.render() is None
+    with pytest.raises(ValueError, match="render_mode"):
+        PursuitEnv(EnvConfig(), render_mode="human")
+
+
+def test_render_returns_a_frame_that_is_not_blank():
+    env = PursuitEnv(RENDER_CFG, render_mode="rgb_array")
+    env.reset(seed=0)
+    env.step(hover(env))
+    frame = env.render()
+    assert frame.ndim == 3 and frame.shape[2] == 3 and frame.dtype == np.uint8
+    assert frame.shape[0] > 0 and frame.shape[1] > 0
+    assert distinct_colours(frame) > 1
+    env.close()
+
+
+def test_render_right_after_reset_is_not_blank():
+    env = PursuitEnv(RENDER_CFG, render_mode="rgb_array")
+    env.reset(seed=0)
+    frame = env.render()
+    assert frame.shape[2] == 3 and frame.dtype == np.uint8
+    assert distinct_colours(frame) > 1
+    env.close()
+
+
+def blob_cell(frame: np.ndarray, config: EnvConfig, colour: str) -> tuple[float, float]:
+    """Lattice cell of the centroid of the evader-blue / pursuer-red pixels of a top view."""
+    f = frame.astype(np.int64)
+    if colour == "blue":
+        hit = f[..., 2] - f[..., 0] > 60
+    else:
+        hit = f[..., 0] - f[..., 1] > 60
+    ys, xs = np.nonzero(hit)
+    assert len(xs) > 0
+    h, w = frame.shape[:2]
+    L, W = config.arena_size
+    # The top camera is orthographic, centred on the arena, its vertical extent
+    # fovy = max(L, W) * margin; models/arena.xml and physics.compose_env_mjcf.
+    extent = max(L, W) * 1.06
+    px_per_cell = h / extent
+    x = L / 2 + (xs.mean() + 0.5 - w / 2) / px_per_cell
+    y = W / 2 - (ys.mean() + 0.5 - h / 2) / px_per_cell
+    return x, y
+
+
+def test_render_shows_the_evader_at_its_start_cell_after_a_hover_step():
+    # The frame shows the evader sphere at a lattice position of the episode.
+    env = PursuitEnv(RENDER_CFG, render_mode="rgb_array")
+    env.reset(seed=0)
+    start = env.core.state.evader_pos[0, 0].tolist()
+    env.step(hover(env))
+    x, y = blob_cell(env.render(), RENDER_CFG, "blue")
+    assert abs(x - start[0]) < 0.3 and abs(y - start[1]) < 0.3
+
+
+def test_render_shows_the_current_positions():
+    env = PursuitEnv(RENDER_CFG, render_mode="rgb_array")
+    env.reset(seed=0)
+    env.step(hover(env))
+    e = env.core.state.evader_pos[0, 0]
+    move = 1 if e[0] < 10 else 3  # two cells towards the middle
+    env.step(hover(env) | {"evader_0": move})
+    e = env.core.state.evader_pos[0, 0].tolist()
+    assert "evader_0" in env.agents
+    x, y = blob_cell(env.render(), RENDER_CFG, "blue")
+    assert abs(x - e[0]) < 0.3 and abs(y - e[1]) < 0.3

@@ -1,0 +1,45 @@
+"""SPEC metrics and their confidence intervals (crs_mujoco.metrics)."""
+
+import math
+
+import pytest
+
+from crs_mujoco.metrics import Z95, mean_interval, summarize, wilson_interval
+
+
+def test_wilson_matches_hand_computed_values():
+    # p = 0.5, n = 100: centre 0.5, half = z*sqrt(0.25/100 + z^2/40000)/(1 + z^2/100)
+    lo, hi = wilson_interval(50, 100)
+    half = Z95 * math.sqrt(0.25 / 100 + Z95**2 / 40000) / (1 + Z95**2 / 100)
+    assert lo == pytest.approx(0.5 - half, abs=1e-12)
+    assert hi == pytest.approx(0.5 + half, abs=1e-12)
+    assert (round(lo, 4), round(hi, 4)) == (0.4038, 0.5962)
+
+
+def test_wilson_at_the_ends_stays_inside_zero_one_and_is_not_degenerate():
+    lo, hi = wilson_interval(0, 20)
+    assert lo == 0.0 and 0.1 < hi < 0.2  # 0.1611 by hand
+    lo, hi = wilson_interval(20, 20)
+    assert hi == 1.0 and 0.8 < lo < 0.9
+    assert wilson_interval(0, 0) == (0.0, 1.0)
+
+
+def test_mean_interval_uses_the_sample_standard_deviation():
+    m, lo, hi = mean_interval([1.0, 2.0, 3.0, 4.0])
+    sd = math.sqrt(((1.5**2) * 2 + (0.5**2) * 2) / 3)
+    assert m == 2.5
+    assert hi - m == pytest.approx(Z95 * sd / 2)
+    assert m - lo == pytest.approx(Z95 * sd / 2)
+    assert mean_interval([7.0]) == (7.0, 7.0, 7.0)
+    assert all(math.isnan(v) for v in mean_interval([]))
+
+
+def test_summarize_reports_the_spec_metrics():
+    s = summarize([True, False, True, True], [10, 150, 20, 30], [False, True, False, False])
+    assert s["episodes"] == 4
+    assert s["success_rate"] == 0.75
+    assert s["mean_steps"] == pytest.approx(52.5)
+    assert s["exit_rate"] == 0.25
+    lo, hi = s["success_ci95"]
+    assert lo < 0.75 < hi
+    assert s["mean_steps_ci95"][0] < 52.5 < s["mean_steps_ci95"][1]
