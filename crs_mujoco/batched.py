@@ -128,6 +128,30 @@ class BatchedPursuit:
             raise RuntimeError("call reset() before using the environment")
         return self._obs
 
+    def snapshot(self) -> dict:
+        """Everything needed to continue exactly from here (for checkpoints)."""
+        return {
+            "state": self.state,
+            "obs": self.obs,
+            "episode": self.episode.copy(),
+            "seed_entropy": self.seed_entropy.copy(),
+            "seed_key": self.seed_key.copy(),
+            "done": self._done.copy(),
+        }
+
+    def restore(self, snap: dict) -> None:
+        """Continue from a `snapshot` of an env with the same config and num_envs."""
+        state = snap["state"]
+        if state.num_envs != self.num_envs or state.pursuer_pos.shape[1] != self.config.n_pursuers:
+            raise ValueError("snapshot does not match this env's num_envs or agent counts")
+        self._state = state
+        self._obs = snap["obs"]
+        self.episode = snap["episode"].copy()
+        self.seed_entropy = snap["seed_entropy"].copy()
+        self.seed_key = snap["seed_key"].copy()
+        self._done = snap["done"].copy()
+        self._sync_bodies()
+
     def episode_rng(self, env: int, episode: int) -> np.random.Generator:
         """The generator that draws env `env`'s start positions for episode `episode`."""
         seq = np.random.SeedSequence(

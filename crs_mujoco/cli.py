@@ -1,25 +1,23 @@
 """The `crs-mujoco` command line.
 
-`crs-mujoco rollout`: play fixed policies (the greedy rule or uniform random) of both
-sides on a config and print the SPEC metrics; `--out DIR` writes `config.json`,
-`episodes.csv` and `summary.json` there.
+- `crs-mujoco train --preset NAME_OR_PATH [--set field=value ...] --out DIR`: train and
+  test CRS-DQN runs (one per seed, batched); a rerun into the same DIR resumes.
+- `crs-mujoco eval --run DIR`: test a trained run, or fixed policies on its config.
+- `crs-mujoco rollout`: play fixed policies (the greedy rule or uniform random) of both
+  sides on a config and print the SPEC metrics.
 """
 
 from __future__ import annotations
 
 import argparse
-import csv
 import dataclasses
 import json
-import os
-import platform
-import subprocess
 import sys
-import tempfile
 from pathlib import Path
 from typing import Any
 
 from crs_mujoco.config import EnvConfig
+from crs_mujoco.records import format_summary, provenance, write_csv, write_json
 
 
 def parse_set(pairs: list[str]) -> dict[str, Any]:
@@ -38,68 +36,6 @@ def parse_set(pairs: list[str]) -> dict[str, Any]:
             value = raw
         out[key] = tuple(value) if isinstance(value, list) else value
     return out
-
-
-def _git_revision() -> str | None:
-    try:
-        return subprocess.run(
-            ["git", "rev-parse", "HEAD"],
-            cwd=Path(__file__).resolve().parent,
-            capture_output=True,
-            text=True,
-            check=True,
-        ).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return None
-
-
-def provenance() -> dict[str, Any]:
-    """Package versions, python and git revision, for self-describing output folders."""
-    from importlib.metadata import PackageNotFoundError, version
-
-    versions = {}
-    for name in ("crs-mujoco", "mujoco", "dm-control", "numpy", "pettingzoo", "gymnasium"):
-        try:
-            versions[name] = version(name)
-        except PackageNotFoundError:
-            versions[name] = None
-    return {
-        "versions": versions,
-        "python": platform.python_version(),
-        "git_revision": _git_revision(),
-    }
-
-
-def write_json_atomic(path: Path, data: Any) -> None:
-    """Write JSON via a temporary file and rename, so a killed run leaves no half file."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
-    with os.fdopen(fd, "w") as f:
-        json.dump(data, f, indent=2)
-        f.write("\n")
-    os.replace(tmp, path)
-
-
-def write_csv_atomic(path: Path, rows: list[dict]) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
-    with os.fdopen(fd, "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
-    os.replace(tmp, path)
-
-
-def format_summary(summary: dict) -> str:
-    lo, hi = summary["success_ci95"]
-    slo, shi = summary["mean_steps_ci95"]
-    elo, ehi = summary["exit_ci95"]
-    return (
-        f"episodes      {summary['episodes']}\n"
-        f"success rate  {summary['success_rate']:.3f}  (95% CI {lo:.3f}-{hi:.3f})\n"
-        f"mean steps    {summary['mean_steps']:.1f}  (95% CI {slo:.1f}-{shi:.1f})\n"
-        f"exit rate     {summary['exit_rate']:.3f}  (95% CI {elo:.3f}-{ehi:.3f})"
-    )
 
 
 def cmd_rollout(args: argparse.Namespace) -> Path | None:
@@ -132,16 +68,122 @@ def cmd_rollout(args: argparse.Namespace) -> Path | None:
         "num_envs": args.num_envs,
         **provenance(),
     }
-    write_json_atomic(out / "config.json", meta)
-    write_csv_atomic(out / "episodes.csv", records)
-    write_json_atomic(out / "summary.json", summary)
+    write_json(out / "config.json", meta)
+    write_csv(out / "episodes.csv", records)
+    write_json(out / "summary.json", summary)
     print(f"wrote {out}/config.json, episodes.csv, summary.json")
+    return out
+
+
+def _run_sections(args: argparse.Namespace) -> dict:
+    from crs_mujoco.runs import apply_override, load_preset
+
+    sections = load_preset(args.preset)
+    for item in args.set:
+        apply_override(sections, item)
+    run = sections["run"]
+    if args.episodes is not None:
+        run["train_episodes"] = args.episodes
+    if args.test_episodes is not None:
+        run["test_episodes"] = args.test_episodes
+    if args.seeds is not None:
+        if args.seeds < 1:
+            raise ValueError(f"--seeds={args.seeds} must be >= 1")
+        run["seeds"] = list(range(args.seeds))
+    for side in ("pursuer", "evader"):
+        policy = getattr(args, f"{side}_policy")
+        if policy is not None:
+            run[f"{side}_policy"] = policy
+    if args.device is not None:
+        run["device"] = args.device
+    return sections
+
+
+def cmd_train(args: argparse.Namespace) -> Path:
+    from crs_mujoco.runs import build_run, train
+
+    try:
+        run = build_run(_run_sections(args))
+    except (TypeError, ValueError) as err:
+        raise SystemExit(f"error: {err}") from None
+    game = run.game
+    print(
+        f"training {len(run.seeds)} run(s): {run.pursuer_policy} pursuers vs {run.evader_policy} evaders, "
+        f"{game.n_pursuers}P/{game.n_evaders}E, boundary={game.boundary}, "
+        f"masks={game.pursuer_mask}/{game.evader_mask}, {run.train_episodes} train + "
+        f"{run.test_episodes} test episodes, device={run.torch_device()}"
+    )
+    try:
+        summary = train(run, Path(args.out), provenance(), progress=not args.quiet)
+    except (ValueError, RuntimeError) as err:
+        raise SystemExit(f"error: {err}") from None
+    print(format_summary(summary))
+    print(f"wrote {args.out}/: config.json, checkpoint.pt, policy.pt, episodes.csv, summary.json")
+    return Path(args.out)
+
+
+def cmd_eval(args: argparse.Namespace) -> Path:
+    from crs_mujoco.runs import evaluate
+
+    try:
+        summary, out = evaluate(
+            Path(args.run),
+            args.episodes,
+            args.pursuer_policy,
+            args.evader_policy,
+            None if args.out is None else Path(args.out),
+            provenance(),
+            progress=not args.quiet,
+        )
+    except (TypeError, ValueError) as err:
+        raise SystemExit(f"error: {err}") from None
+    print(format_summary(summary))
+    print(f"wrote {out}/summary.json")
     return out
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="crs-mujoco", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
+    policies = "'crs-dqn', 'dqn' (unmasked), 'rule' or 'random'"
+    tr = sub.add_parser(
+        "train", help="train and test CRS-DQN runs (resumes into an existing --out)"
+    )
+    tr.add_argument(
+        "--preset", default="paper", help="preset name under train/ or a TOML path (default: paper)"
+    )
+    tr.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="FIELD=VALUE",
+        help="override a field: env.rc=5, dqn.lr=3e-4, train_episodes=200 (repeatable)",
+    )
+    tr.add_argument("--episodes", type=int, default=None, help="training episodes per run")
+    tr.add_argument("--test-episodes", type=int, default=None, help="test episodes per run")
+    tr.add_argument(
+        "--seeds", type=int, default=None, help="number of runs, seeds 0..S-1, trained together"
+    )
+    tr.add_argument("--pursuer-policy", default=None, help=policies)
+    tr.add_argument("--evader-policy", default=None, help=policies)
+    tr.add_argument("--device", default=None, help="'auto' (default), 'cpu' or 'cuda'")
+    tr.add_argument("--out", required=True, help="run folder")
+    tr.add_argument("--quiet", action="store_true", help="no progress bar")
+    tr.set_defaults(func=cmd_train)
+    ev = sub.add_parser("eval", help="test a trained run, or fixed policies on its config")
+    ev.add_argument("--run", required=True, help="a run folder written by train")
+    ev.add_argument(
+        "--episodes", type=int, default=None, help="test episodes per run (default: the run's)"
+    )
+    ev.add_argument(
+        "--pursuer-policy", default=None, help="default: the trained one; or 'rule' / 'random'"
+    )
+    ev.add_argument(
+        "--evader-policy", default=None, help="default: the trained one; or 'rule' / 'random'"
+    )
+    ev.add_argument("--out", default=None, help="folder for the summary (default: RUN/eval-P-vs-E)")
+    ev.add_argument("--quiet", action="store_true", help="no progress bar")
+    ev.set_defaults(func=cmd_eval)
     ro = sub.add_parser("rollout", help="play fixed policies and print the SPEC metrics")
     ro.add_argument("--episodes", type=int, default=300, help="episodes to play (default 300)")
     ro.add_argument("--num-envs", type=int, default=64, help="envs stepped together (default 64)")

@@ -1,0 +1,518 @@
+"""CRS-DQN training and evaluation of many independent runs in lockstep.
+
+A run is one configuration and one seed. `train` advances K runs of one `EnvConfig`
+together: env k of one `BatchedPursuit` is run k, and the Q-networks of all runs are
+`dqn.EnsembleMLP` members, so one env step and one update step serve every run. Each
+run has its own random streams (start positions, exploration, replay sampling), so a
+run trained in a batch makes the same draws as the run trained alone; see README
+("Many runs at once") for what is and is not bitwise identical.
+
+The protocol (the paper's section 5.1, every number a knob of `RunConfig`):
+`train_episodes` training episodes with ε-greedy exploration, then `test_episodes`
+test episodes with ε = 0 and no learning, on a separate start-position stream
+(`test_seed`) that is the same for every policy evaluated on that seed.
+
+One lockstep, for every run still in its phase:
+  act     each side: learned (ε-greedy over the allowed moves) or fixed (rule/random)
+  step    the batched env; finished episodes restart by themselves
+  store   every learning side's transitions of the agents that moved
+  learn   one batch update per side for runs past `learning_starts`
+  record  finished episodes (returns, length, outcome, SPEC metrics)
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import torch
+
+from crs_mujoco import core
+from crs_mujoco.batched import BatchedPursuit
+from crs_mujoco.config import EnvConfig
+from crs_mujoco.dqn import DQNConfig, SideLearner
+from crs_mujoco.metrics import summarize
+from crs_mujoco.moves import EVADER_MOVES, N_EVADER_MOVES, N_PURSUER_MOVES, PURSUER_MOVES
+from crs_mujoco.policies import greedy
+
+POLICIES = ("crs-dqn", "dqn", "rule", "random")
+"""'crs-dqn': learned, masked; 'dqn': learned over all moves (mask 'none'); 'rule': the
+greedy rule; 'random': uniform over the allowed moves."""
+LEARNED = ("crs-dqn", "dqn")
+SIDES = ("pursuer", "evader")
+TEST_SEED_OFFSET = 1_000_003
+"""Test episodes of seed s are episodes 0.. of the env seed s + TEST_SEED_OFFSET."""
+
+
+def test_seed(seed: int) -> int:
+    """The start-position seed of a run's test episodes."""
+    return int(seed) + TEST_SEED_OFFSET
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """Everything a training run needs; written to `config.json` of its folder."""
+
+    env: EnvConfig = field(default_factory=EnvConfig)
+    """The game."""
+    dqn: DQNConfig = field(default_factory=DQNConfig)
+    """The learner."""
+    pursuer_policy: str = "crs-dqn"
+    """Pursuers' policy: 'crs-dqn', 'dqn', 'rule' or 'random'."""
+    evader_policy: str = "crs-dqn"
+    """Evaders' policy: 'crs-dqn', 'dqn', 'rule' or 'random'."""
+    frozen: tuple[str, ...] = ()
+    """Learned sides that act greedily and never update ('pursuer', 'evader')."""
+    train_episodes: int = 1000
+    """Training episodes per run (paper: 1000)."""
+    test_episodes: int = 500
+    """Test episodes per run, ε = 0 (paper: 500)."""
+    seeds: tuple[int, ...] = (0,)
+    """One run per seed, all trained together."""
+    device: str = "auto"
+    """'auto' (CUDA when torch sees it, else CPU), 'cpu' or 'cuda'."""
+    checkpoint_every: int = 100
+    """Training episodes (of the slowest run) between checkpoints."""
+
+    def __post_init__(self) -> None:
+        for name in ("seeds", "frozen"):
+            value = getattr(self, name)
+            if isinstance(value, list):
+                object.__setattr__(self, name, tuple(value))
+        for side in SIDES:
+            policy = getattr(self, f"{side}_policy")
+            if policy not in POLICIES:
+                raise ValueError(
+                    f"RunConfig.{side}_policy={policy!r} is invalid: expected one of {POLICIES}"
+                )
+        for side in self.frozen:
+            if side not in SIDES:
+                raise ValueError(f"RunConfig.frozen has {side!r}: expected sides among {SIDES}")
+        for name in ("train_episodes", "test_episodes", "checkpoint_every"):
+            value = getattr(self, name)
+            if (
+                not isinstance(value, int)
+                or isinstance(value, bool)
+                or value < (1 if name == "checkpoint_every" else 0)
+            ):
+                raise ValueError(f"RunConfig.{name}={value!r} is invalid: expected an integer >= 0")
+        if not self.seeds or not all(
+            isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in self.seeds
+        ):
+            raise ValueError(
+                f"RunConfig.seeds={self.seeds!r} is invalid: expected non-negative integers"
+            )
+        if len(set(self.seeds)) != len(self.seeds):
+            raise ValueError(f"RunConfig.seeds={self.seeds!r} is invalid: seeds repeat")
+        if self.device not in ("auto", "cpu", "cuda"):
+            raise ValueError(
+                f"RunConfig.device={self.device!r} is invalid: expected 'auto', 'cpu' or 'cuda'"
+            )
+
+    @property
+    def game(self) -> EnvConfig:
+        """The env config the runs play: a 'dqn' side plays without a mask."""
+        cfg = self.env
+        if self.pursuer_policy == "dqn":
+            cfg = dataclasses.replace(cfg, pursuer_mask="none")
+        if self.evader_policy == "dqn":
+            cfg = dataclasses.replace(cfg, evader_mask="none")
+        return cfg
+
+    def learns(self, side: str) -> bool:
+        return getattr(self, f"{side}_policy") in LEARNED and side not in self.frozen
+
+    def torch_device(self) -> torch.device:
+        if self.device == "auto":
+            return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+        if self.device == "cuda" and not torch.cuda.is_available():
+            raise ValueError("RunConfig.device='cuda' but torch sees no CUDA device")
+        return torch.device(self.device)
+
+    def to_dict(self) -> dict[str, Any]:
+        out = dataclasses.asdict(self)
+        out["env"] = self.env.to_dict()
+        out["dqn"]["hidden"] = list(self.dqn.hidden)
+        out["seeds"] = list(self.seeds)
+        out["frozen"] = list(self.frozen)
+        return out
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> RunConfig:
+        data = dict(data)
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(f"RunConfig: unknown field(s) {unknown}; known: {sorted(known)}")
+        if "env" in data:
+            data["env"] = EnvConfig.from_dict(data["env"])
+        if "dqn" in data:
+            dq = dict(data["dqn"])
+            known_dqn = {f.name for f in dataclasses.fields(DQNConfig)}
+            bad = sorted(set(dq) - known_dqn)
+            if bad:
+                raise ValueError(f"DQNConfig: unknown field(s) {bad}; known: {sorted(known_dqn)}")
+            data["dqn"] = DQNConfig(**dq)
+        return cls(**data)
+
+
+def _run_streams(seed: int) -> tuple[np.random.Generator, int]:
+    """A run's exploration / replay stream and its network-init seed, from its seed."""
+    seq = np.random.SeedSequence(int(seed), spawn_key=(7,))
+    init_seed = int(seq.generate_state(1, np.uint32)[0])
+    return np.random.default_rng(seq), init_seed
+
+
+class Side:
+    """How one side of every run chooses its moves (and learns, if it does)."""
+
+    def __init__(self, run: RunConfig, side: str, inits: list[int], device: torch.device) -> None:
+        self.side = side
+        self.policy = getattr(run, f"{side}_policy")
+        self.learning = run.learns(side)
+        self.table = PURSUER_MOVES if side == "pursuer" else EVADER_MOVES
+        self.n_moves = N_PURSUER_MOVES if side == "pursuer" else N_EVADER_MOVES
+        game = run.game
+        self.n_agents = game.n_pursuers if side == "pursuer" else game.n_evaders
+        obs_dim = game.pursuer_obs_dim if side == "pursuer" else game.evader_obs_dim
+        self.shared = run.dqn.share_network
+        self.learner = None
+        if self.policy in LEARNED:
+            members = (
+                inits if self.shared else [s * 131 + j for s in inits for j in range(self.n_agents)]
+            )
+            self.learner = SideLearner(run.dqn, members, obs_dim, self.n_moves, device)
+        self.device = device
+
+    def _obs(self, obs: core.Observation) -> tuple[np.ndarray, np.ndarray]:
+        if self.side == "pursuer":
+            return obs.pursuer, obs.pursuer_mask.astype(bool)
+        return obs.evader, obs.evader_mask.astype(bool)
+
+    def _to_members(self, x: np.ndarray) -> torch.Tensor:
+        """(K, N, ...) per run and agent -> (members, rows, ...) for the ensemble."""
+        t = torch.as_tensor(x, device=self.device)
+        if self.shared:
+            return t
+        return t.reshape(t.shape[0] * t.shape[1], 1, *t.shape[2:])
+
+    def act(
+        self, obs: core.Observation, eps: np.ndarray, rngs: list[np.random.Generator]
+    ) -> np.ndarray:
+        """Moves (K, N) for every run; eps: (K,) exploration rate per run."""
+        vec, allowed = self._obs(obs)
+        if self.policy == "rule":
+            aim = obs.pursuer_aim if self.side == "pursuer" else obs.evader_aim
+            return greedy(aim, allowed, self.table, flee=self.side == "evader")
+        K, N = allowed.shape[:2]
+        # per agent, from each run's own stream: one explore draw, then move weights
+        u = np.stack([rng.random(N * (1 + self.n_moves)) for rng in rngs])
+        explore_u = u[:, :N]
+        weights = u[:, N:].reshape(K, N, self.n_moves)
+        random_moves = (weights * allowed).argmax(-1)  # uniform over the allowed moves
+        if self.policy == "random":
+            return random_moves
+        q_moves = (
+            self.learner.greedy(self._to_members(vec.astype(np.float32)), self._to_members(allowed))
+            .reshape(K, N)
+            .cpu()
+            .numpy()
+        )
+        explore = explore_u < eps[:, None]
+        return np.where(explore, random_moves, q_moves)
+
+    def store(self, runs: np.ndarray, obs, actions, result, final_obs) -> None:
+        """Transitions of the agents that moved, for the runs in `runs` ((K,) bool)."""
+        info = result.info
+        moved = info[f"{self.side}_moved"] & runs[:, None]
+        if not moved.any():
+            return
+        vec, _ = self._obs(obs)
+        next_vec, next_allowed = self._obs(final_obs)
+        reward = result.pursuer_reward if self.side == "pursuer" else result.evader_reward
+        # an agent's transition is terminal when it left play or the episode terminated;
+        # truncation bootstraps
+        terminal = info[f"{self.side}_left"] | result.terminated[:, None]
+        k, i = np.nonzero(moved)
+        member = k if self.shared else k * self.n_agents + i
+        self.learner.buffer.add(
+            member,
+            vec[k, i].astype(np.float32),
+            actions[k, i],
+            reward[k, i],
+            next_vec[k, i].astype(np.float32),
+            next_allowed[k, i],
+            terminal[k, i],
+        )
+
+    def learn(self, active_runs: np.ndarray, rngs: list[np.random.Generator]) -> np.ndarray:
+        """One update for the active runs; returns per-run losses (nan where inactive)."""
+        learner = self.learner
+        batch = learner.config.batch_size
+        per = 1 if self.shared else self.n_agents
+        active = np.repeat(active_runs, per) & (learner.buffer.size >= batch)
+        u = np.stack([rng.random(batch * per) for rng in rngs]).reshape(-1, batch)
+        if not active.any():
+            return np.full(len(active_runs), np.nan)
+        loss = learner.update(active, u).cpu().numpy().reshape(len(active_runs), per).mean(-1)
+        if not np.isfinite(loss).all():
+            bad = np.flatnonzero(~np.isfinite(loss))
+            raise FloatingPointError(f"{self.side} loss is not finite for run(s) {bad.tolist()}")
+        return np.where(active.reshape(len(active_runs), per).any(-1), loss, np.nan)
+
+
+def _episode_record(
+    run: int,
+    seed: int,
+    phase: str,
+    index: int,
+    info: dict,
+    b: int,
+    p_return: np.ndarray,
+    e_return: np.ndarray,
+    eps: float,
+) -> dict:
+    return {
+        "run": run,
+        "seed": seed,
+        "phase": phase,
+        "episode": index,
+        "length": int(info["t"][b]),
+        "outcome": core.OUTCOME_NAMES[info["outcome"][b]],
+        "success": bool(info["success"][b]),
+        "steps": int(info["episode_steps"][b]),
+        "evader_exit": bool(info["evader_exit"][b]),
+        "pursuer_mean_reward": float(p_return[b].mean()),
+        "evader_mean_reward": float(e_return[b].mean()),
+        "epsilon": float(eps),
+    }
+
+
+class Trainer:
+    """K runs of one RunConfig, trained and tested in lockstep. See the module docstring."""
+
+    def __init__(self, run: RunConfig) -> None:
+        self.run = run
+        self.device = run.torch_device()
+        seeds = list(run.seeds)
+        streams = [_run_streams(s) for s in seeds]
+        self.rngs = [rng for rng, _ in streams]
+        inits = [init for _, init in streams]
+        self.sides = {
+            "pursuer": Side(run, "pursuer", inits, self.device),
+            "evader": Side(run, "evader", [i + 1 for i in inits], self.device),
+        }
+        self.K = len(seeds)
+        self.records: list[dict] = []
+        self.losses: list[dict] = []
+        self.phase = "train"
+        self.env: BatchedPursuit | None = None
+        self.done_count = np.zeros(self.K, dtype=np.int64)
+        self.env_steps = np.zeros(self.K, dtype=np.int64)
+        self.p_return = np.zeros((self.K, run.game.n_pursuers))
+        self.e_return = np.zeros((self.K, run.game.n_evaders))
+
+    # -- phases -------------------------------------------------------------------------
+    def _start_phase(self, phase: str) -> None:
+        self.phase = phase
+        seeds = list(self.run.seeds) if phase == "train" else [test_seed(s) for s in self.run.seeds]
+        if self.env is None:
+            self.env = BatchedPursuit(self.run.game, self.K)
+        self.env.reset(seed=seeds)
+        self.done_count[:] = 0
+        self.p_return[:] = 0.0
+        self.e_return[:] = 0.0
+
+    def target(self) -> int:
+        return self.run.train_episodes if self.phase == "train" else self.run.test_episodes
+
+    def finished(self) -> bool:
+        return self.phase == "done"
+
+    def advance(self) -> bool:
+        """One lockstep. Returns False once every run has finished both phases."""
+        if self.phase == "done":
+            return False
+        if self.env is None:
+            self._start_phase("train")
+        if (self.done_count >= self.target()).all():
+            if self.phase == "train":
+                self._start_phase("test")
+                if self.run.test_episodes == 0:
+                    self.phase = "done"
+                    return False
+            else:
+                self.phase = "done"
+                return False
+        self._lockstep()
+        return True
+
+    def _lockstep(self) -> None:
+        run, env = self.run, self.env
+        training = self.phase == "train"
+        active = self.done_count < self.target()
+        obs = env.obs
+        # act
+        actions = {}
+        eps_now = np.zeros(self.K)
+        for name, side in self.sides.items():
+            eps = np.zeros(self.K)
+            if training and side.learning:
+                eps = run.dqn.epsilon(self.done_count)
+                eps_now = eps
+            actions[name] = side.act(obs, eps, self.rngs)
+        # step
+        result = env.step(actions["pursuer"], actions["evader"])
+        # store and learn
+        if training:
+            self.env_steps += active
+            ready = active & (self.env_steps >= run.dqn.learning_starts)
+            for name, side in self.sides.items():
+                if side.learning:
+                    side.store(active, obs, actions[name], result, result.final_obs)
+                    if ready.any():
+                        loss = side.learn(ready, self.rngs)
+                        if self.env_steps.max() % 100 == 0:
+                            self.losses.append(
+                                {
+                                    "side": name,
+                                    "env_step": int(self.env_steps.max()),
+                                    "loss": [None if math.isnan(x) else float(x) for x in loss],
+                                }
+                            )
+        # record
+        self.p_return += result.pursuer_reward
+        self.e_return += result.evader_reward
+        info = result.info
+        for b in np.flatnonzero(info["done"] & active):
+            self.records.append(
+                _episode_record(
+                    b,
+                    run.seeds[b],
+                    self.phase,
+                    int(self.done_count[b]),
+                    info,
+                    b,
+                    self.p_return,
+                    self.e_return,
+                    eps_now[b],
+                )
+            )
+            self.done_count[b] += 1
+        self.p_return[info["done"]] = 0.0
+        self.e_return[info["done"]] = 0.0
+
+    # -- results ------------------------------------------------------------------------
+    def summary(self, phase: str = "test") -> dict:
+        """SPEC metrics over the phase's episodes of every run (and per run)."""
+        rows = [r for r in self.records if r["phase"] == phase]
+        out = summarize(
+            [r["success"] for r in rows],
+            [r["steps"] for r in rows],
+            [r["evader_exit"] for r in rows],
+        )
+        per_run = []
+        for k, seed in enumerate(self.run.seeds):
+            mine = [r for r in rows if r["run"] == k]
+            if mine:
+                per_run.append(
+                    {
+                        "seed": seed,
+                        **summarize(
+                            [r["success"] for r in mine],
+                            [r["steps"] for r in mine],
+                            [r["evader_exit"] for r in mine],
+                        ),
+                    }
+                )
+        out["per_run"] = per_run
+        out["phase"] = phase
+        return out
+
+    # -- checkpoints --------------------------------------------------------------------
+    def state_dict(self) -> dict:
+        learners = {}
+        for name, side in self.sides.items():
+            if side.learner is not None:
+                ln = side.learner
+                learners[name] = {
+                    "online": ln.online.state_dict(),
+                    "target": ln.target.state_dict(),
+                    "optim": ln.optim.state_dict(),
+                    "updates": ln.updates.copy(),
+                    "buffer": {
+                        k: getattr(ln.buffer, k)
+                        for k in (
+                            "obs",
+                            "action",
+                            "reward",
+                            "next_obs",
+                            "next_allowed",
+                            "terminal",
+                            "ptr",
+                            "size",
+                        )
+                    },
+                }
+        return {
+            "run": self.run.to_dict(),
+            "learners": learners,
+            "rngs": [rng.bit_generator.state for rng in self.rngs],
+            "phase": self.phase,
+            "env": None if self.env is None else self.env.snapshot(),
+            "done_count": self.done_count.copy(),
+            "env_steps": self.env_steps.copy(),
+            "p_return": self.p_return.copy(),
+            "e_return": self.e_return.copy(),
+            "records": list(self.records),
+            "losses": list(self.losses),
+        }
+
+    def load_state_dict(self, state: dict) -> None:
+        saved = RunConfig.from_dict(state["run"])
+        if saved != self.run:
+            raise ValueError("checkpoint was written by a different run configuration")
+        for name, side in self.sides.items():
+            if side.learner is None:
+                continue
+            if name not in state["learners"]:
+                raise ValueError(f"checkpoint has no {name} networks")
+            src, ln = state["learners"][name], side.learner
+            try:
+                ln.online.load_state_dict(src["online"])
+                ln.target.load_state_dict(src["target"])
+            except RuntimeError as err:
+                raise ValueError(
+                    f"checkpoint's {name} networks do not fit this configuration: {err}"
+                ) from None
+            ln.optim.load_state_dict(src["optim"])
+            ln.updates = src["updates"].copy()
+            for key, value in src["buffer"].items():
+                setattr(
+                    ln.buffer,
+                    key,
+                    value.copy() if isinstance(value, np.ndarray) else value.to(self.device),
+                )
+        for rng, st in zip(self.rngs, state["rngs"]):
+            rng.bit_generator.state = st
+        self.phase = state["phase"]
+        if state["env"] is not None:
+            self.env = BatchedPursuit(self.run.game, self.K)
+            self.env.restore(state["env"])
+        self.done_count = state["done_count"].copy()
+        self.env_steps = state["env_steps"].copy()
+        self.p_return = state["p_return"].copy()
+        self.e_return = state["e_return"].copy()
+        self.records = list(state["records"])
+        self.losses = list(state["losses"])
+
+    def policy_state(self) -> dict:
+        """The learned networks alone (for `eval` and for fixed opponents)."""
+        return {
+            name: side.learner.online.state_dict()
+            for name, side in self.sides.items()
+            if side.learner is not None
+        }
