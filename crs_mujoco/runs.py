@@ -12,10 +12,10 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import tomllib
 from pathlib import Path
 from typing import Any
 
-import tomllib
 import torch
 from tqdm.auto import tqdm
 
