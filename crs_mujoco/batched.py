@@ -29,6 +29,7 @@ from crs_mujoco.core import Observation, State
 from crs_mujoco.masks import Aim
 from crs_mujoco.moves import EVADER_MOVES, N_EVADER_MOVES, N_PURSUER_MOVES, PURSUER_MOVES
 from crs_mujoco.physics import TiledPhysics
+from crs_mujoco.rules import batch_rules
 from crs_mujoco.sensor import Perception
 from crs_mujoco.starts import StartSampler
 
@@ -96,16 +97,33 @@ class BatchedPursuit:
     max_steps), the last three meaningful where `done`.
     """
 
-    def __init__(self, config: EnvConfig, num_envs: int, autoreset: bool = True) -> None:
-        if not isinstance(config, EnvConfig):
-            raise TypeError(f"config must be an EnvConfig; got {type(config).__name__}")
+    def __init__(
+        self, config: EnvConfig | Sequence[EnvConfig], num_envs: int, autoreset: bool = True
+    ) -> None:
         if not isinstance(num_envs, numbers.Integral) or isinstance(num_envs, bool) or num_envs < 1:
             raise ValueError(f"num_envs={num_envs!r} is invalid: expected an integer >= 1")
-        self.config = config
+        if not isinstance(config, EnvConfig) and not (
+            isinstance(config, Sequence) and all(isinstance(c, EnvConfig) for c in config)
+        ):
+            raise TypeError(
+                f"config must be an EnvConfig or a sequence of EnvConfigs; got {type(config).__name__}"
+            )
         self.num_envs = int(num_envs)
+        self.rules = batch_rules(config, self.num_envs)
+        self.config = self.rules.shape
+        """The first env's config (every env shares its shape fields; see `rules`)."""
         self.autoreset = autoreset
-        self.physics = TiledPhysics(config, self.num_envs)
-        self.sampler = StartSampler(config)
+        self.physics = TiledPhysics(self.rules, self.num_envs)
+        # One start sampler per distinct config; env b uses sampler `_sampler_of[b]`.
+        samplers: dict[EnvConfig, int] = {}
+        self._sampler_of = np.array(
+            [
+                samplers.setdefault(self.rules.config_of(b), len(samplers))
+                for b in range(self.num_envs)
+            ]
+        )
+        self.samplers = [StartSampler(c) for c in samplers]
+        self.sampler = self.samplers[0]
         self.seed_entropy = np.zeros(self.num_envs, dtype=object)
         self.seed_key = np.arange(self.num_envs)
         self.episode = np.zeros(self.num_envs, dtype=np.int64)
@@ -161,8 +179,18 @@ class BatchedPursuit:
 
     def _fresh(self, envs: np.ndarray) -> State:
         rngs = [self.episode_rng(b, self.episode[b]) for b in envs]
-        pursuers, evaders = self.sampler.sample_batch(rngs)
-        return core.initial_state(self.config, pursuers, evaders)
+        if len(self.samplers) == 1:
+            pursuers, evaders = self.sampler.sample_batch(rngs)
+        else:
+            cfg = self.config
+            pursuers = np.zeros((len(envs), cfg.n_pursuers, 2), dtype=np.int64)
+            evaders = np.zeros((len(envs), cfg.n_evaders, 2), dtype=np.int64)
+            which = self._sampler_of[envs]
+            for s in np.unique(which):
+                rows = np.flatnonzero(which == s)
+                p, e = self.samplers[s].sample_batch([rngs[r] for r in rows])
+                pursuers[rows], evaders[rows] = p, e
+        return core.initial_state(self.rules.take(envs), pursuers, evaders)
 
     def _sync_bodies(self) -> None:
         state = self._state
@@ -183,7 +211,7 @@ class BatchedPursuit:
             self.episode[:] = 0
         self._state = self._fresh(np.arange(self.num_envs))
         self._sync_bodies()
-        self._obs = core.observe(self.config, self._state)
+        self._obs = core.observe(self.rules, self._state)
         self._done[:] = False
         return self._obs, self._info_of(self._state, self._obs)
 
@@ -235,7 +263,7 @@ class BatchedPursuit:
         state = self.state
         if not self.autoreset and self._done.any():
             raise RuntimeError("an episode has ended; call reset() before stepping again")
-        B, cfg = self.num_envs, self.config
+        B, cfg, rules = self.num_envs, self.config, self.rules
         pa = _check_actions(
             pursuer_actions, (B, cfg.n_pursuers), N_PURSUER_MOVES, "pursuer", state.pursuer_in_play
         )
@@ -253,9 +281,9 @@ class BatchedPursuit:
         )
         moved_to = self.physics.advance(disp)
         new_state, tr, perception = core.transition(
-            cfg, state, moved_to[:, : cfg.n_pursuers], moved_to[:, cfg.n_pursuers :]
+            rules, state, moved_to[:, : cfg.n_pursuers], moved_to[:, cfg.n_pursuers :]
         )
-        final_obs = core.observe(cfg, new_state, perception)
+        final_obs = core.observe(rules, new_state, perception)
         done = tr.terminated | tr.truncated
 
         info = self._info_of(new_state, final_obs)
@@ -274,7 +302,7 @@ class BatchedPursuit:
             done=done,
             success=success,
             evader_exit=new_state.evader_exited.any(-1),
-            episode_steps=np.where(success, new_state.t, cfg.max_steps),
+            episode_steps=np.where(success, new_state.t, rules.max_steps),
         )
 
         obs = final_obs
@@ -282,7 +310,7 @@ class BatchedPursuit:
             envs = np.flatnonzero(done)
             self.episode[envs] += 1
             fresh = self._fresh(envs)
-            fresh_obs = core.observe(cfg, fresh)
+            fresh_obs = core.observe(rules.take(envs), fresh)
             new_state = core.reset_where(new_state, done, fresh)
             obs = _select(final_obs, done, fresh_obs)
         else:

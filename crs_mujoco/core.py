@@ -29,6 +29,7 @@ from crs_mujoco import masks, rewards
 from crs_mujoco.config import EnvConfig
 from crs_mujoco.moves import EVADER_MOVES, HOVER, PURSUER_MOVES
 from crs_mujoco.observations import evader_observation, pursuer_observation
+from crs_mujoco.rules import Rules, as_rules
 from crs_mujoco.sensor import MISSING, Perception, perceive, ring_index
 
 RUNNING, CAPTURED_ALL, EVADERS_GONE, PURSUERS_GONE, TRUNCATED = range(5)
@@ -121,11 +122,15 @@ class Transition(NamedTuple):
     """(B,) int8 outcome code (RUNNING while the episode goes on)."""
 
 
-def initial_state(config: EnvConfig, pursuer_pos: np.ndarray, evader_pos: np.ndarray) -> State:
+def initial_state(
+    config: EnvConfig | Rules, pursuer_pos: np.ndarray, evader_pos: np.ndarray
+) -> State:
     """Episodes at t = 0 from start positions (B, NP, 2) and (B, NE, 2) int64 cells."""
+    rules = as_rules(config)
+    config = rules.shape
     B = len(pursuer_pos)
     history = np.broadcast_to(
-        evader_pos[:, None], (B, config.history_len, config.n_evaders, 2)
+        evader_pos[:, None], (B, rules.history_len, config.n_evaders, 2)
     ).copy()
     return State(
         t=np.zeros(B, dtype=np.int64),
@@ -163,28 +168,47 @@ def clip_to_walls(pos: np.ndarray, arena_size: tuple[int, int]) -> np.ndarray:
     return np.stack([np.clip(pos[..., 0], 1, L - 1), np.clip(pos[..., 1], 1, W - 1)], -1)
 
 
-def perceive_state(config: EnvConfig, state: State, evader_in_play: np.ndarray) -> Perception:
+def perceive_state(
+    config: EnvConfig | Rules, state: State, evader_in_play: np.ndarray
+) -> Perception:
     """The sensor bands at the state's time for the given evader statuses."""
+    rules = as_rules(config)
     return perceive(
         state.pursuer_pos,
         state.evader_pos,
         evader_in_play,
         state.history,
         state.t,
-        config.rc,
-        config.rd,
-        config.tau,
+        rules.rc,
+        rules.rd,
+        rules.tau,
     )
 
 
-def observe(config: EnvConfig, state: State, perception: Perception | None = None) -> Observation:
+def _masks(aim: masks.Aim, role: str, modes: str | tuple[str, ...], reach: int) -> np.ndarray:
+    """Action masks when every env has mode `modes` (a str) or env b has `modes[b]`."""
+    if isinstance(modes, str):
+        return masks.action_mask_cached(aim, role, modes, reach)
+    modes_arr = np.asarray(modes)
+    out = None
+    for mode in sorted(set(modes)):
+        m = masks.action_mask_cached(aim, role, mode, reach)
+        out = m if out is None else np.where((modes_arr == mode)[:, None, None], m, out)
+    return out
+
+
+def observe(
+    config: EnvConfig | Rules, state: State, perception: Perception | None = None
+) -> Observation:
     """Observations, masks and aims of every agent at the state's time.
 
     `perception` may be passed when already computed for the same positions and time
     (its MISSING entries are then widened to the evaders out of play).
     """
+    rules = as_rules(config)
+    config = rules.shape
     if perception is None:
-        perception = perceive_state(config, state, state.evader_in_play)
+        perception = perceive_state(rules, state, state.evader_in_play)
     else:
         gone = ~state.evader_in_play[:, None, :]
         perception = Perception(
@@ -195,8 +219,8 @@ def observe(config: EnvConfig, state: State, perception: Perception | None = Non
     p_aim = masks.pursuer_aim(state.pursuer_pos, perception.position, perception.distance)
     e_aim = masks.evader_aim(state.evader_pos, state.pursuer_pos, state.pursuer_in_play)
     reach = max(config.arena_size) + 4  # |v| per axis never exceeds L + 2
-    p_mask = masks.action_mask_cached(p_aim, "pursuer", config.pursuer_mask, reach)
-    e_mask = masks.action_mask_cached(e_aim, "evader", config.evader_mask, reach)
+    p_mask = _masks(p_aim, "pursuer", rules.pursuer_mask, reach)
+    e_mask = _masks(e_aim, "evader", rules.evader_mask, reach)
     # An agent out of play may only hover (PettingZoo's final observation, SPEC step 6).
     p_mask = np.where(state.pursuer_in_play[..., None], p_mask, _HOVER_ONLY_P)
     e_mask = np.where(state.evader_in_play[..., None], e_mask, _HOVER_ONLY_E)
@@ -219,8 +243,40 @@ def observe(config: EnvConfig, state: State, perception: Perception | None = Non
     )
 
 
+def _boundary(wall, arena_size, p_moved, e_moved, p_to, e_to):
+    """Where the moves leave the bodies: (p_pos, e_pos, p_blocked, e_blocked, p_exit, e_exit).
+
+    wall: True / False for every env, or (B,) bool per env.
+    """
+    if np.ndim(wall) == 0:
+        if wall:
+            p_pos, e_pos = clip_to_walls(p_to, arena_size), clip_to_walls(e_to, arena_size)
+            p_blocked = p_moved & (p_pos != p_to).any(-1)
+            e_blocked = e_moved & (e_pos != e_to).any(-1)
+            return (
+                p_pos,
+                e_pos,
+                p_blocked,
+                e_blocked,
+                np.zeros_like(p_blocked),
+                np.zeros_like(e_blocked),
+            )
+        p_exit = p_moved & ~inside(p_to, arena_size)
+        e_exit = e_moved & ~inside(e_to, arena_size)
+        return p_to, e_to, p_exit, e_exit, p_exit, e_exit
+    walled = _boundary(True, arena_size, p_moved, e_moved, p_to, e_to)
+    exits = _boundary(False, arena_size, p_moved, e_moved, p_to, e_to)
+    w2, w3 = wall[:, None], wall[:, None, None]
+    return tuple(
+        np.where(w3 if a.ndim == 3 else w2, a, b) for a, b in zip(walled, exits, strict=True)
+    )
+
+
 def transition(
-    config: EnvConfig, state: State, pursuer_moved_to: np.ndarray, evader_moved_to: np.ndarray
+    config: EnvConfig | Rules,
+    state: State,
+    pursuer_moved_to: np.ndarray,
+    evader_moved_to: np.ndarray,
 ) -> tuple[State, Transition, Perception]:
     """One control step, given where the moves took the bodies.
 
@@ -229,42 +285,36 @@ def transition(
     Returns the new state, what the step produced, and the sensor's view at the new
     time computed for the reward (pass it to `observe` to save recomputing it).
     """
+    rules = as_rules(config)
+    config = rules.shape
+    rc, rd = Rules.col(rules.rc, 2), Rules.col(rules.rd, 2)
     p_moved, e_moved = state.pursuer_in_play, state.evader_in_play
 
     # 1 and 4 (where the step leaves a body): the exit rule removes, the wall stops.
-    if config.boundary == "wall":
-        p_pos = clip_to_walls(pursuer_moved_to, config.arena_size)
-        e_pos = clip_to_walls(evader_moved_to, config.arena_size)
-        p_blocked = p_moved & (p_pos != pursuer_moved_to).any(-1)
-        e_blocked = e_moved & (e_pos != evader_moved_to).any(-1)
-        p_exit = np.zeros_like(p_blocked)
-        e_exit = np.zeros_like(e_blocked)
-    else:
-        p_pos, e_pos = pursuer_moved_to, evader_moved_to
-        p_exit = p_moved & ~inside(p_pos, config.arena_size)
-        e_exit = e_moved & ~inside(e_pos, config.arena_size)
-        p_blocked, e_blocked = p_exit, e_exit
+    p_pos, e_pos, p_blocked, e_blocked, p_exit, e_exit = _boundary(
+        rules.wall, config.arena_size, p_moved, e_moved, pursuer_moved_to, evader_moved_to
+    )
 
     # 2. Time advances; the evaders' true positions enter the history.
     t = state.t + 1
     history = state.history.copy()
-    history[np.arange(len(t)), ring_index(t, config.history_len)] = e_pos
+    history[np.arange(len(t)), ring_index(t, rules.history_len)] = e_pos
 
     # 3. Shaping from the new positions of everyone who moved (SPEC: statuses changed in
     # this step remove nobody from this computation).
-    perception = perceive(p_pos, e_pos, e_moved, history, t, config.rc, config.rd, config.tau)
+    perception = perceive(p_pos, e_pos, e_moved, history, t, rules.rc, rules.rd, rules.tau)
     seen = perception.regime != MISSING
     n_seen = seen.sum(-1)
     dp = np.where(seen, perception.distance, 0.0).sum(-1) / np.maximum(n_seen, 1)
-    p_shaping = rewards.pursuer_shaping(dp, n_seen > 0, config.rc, config.rd)
+    p_shaping = rewards.pursuer_shaping(dp, n_seen > 0, rc, rd)
     true_d = np.sqrt(((e_pos[:, :, None, :] - p_pos[:, None, :, :]) ** 2).sum(-1))
     n_movers = p_moved.sum(-1)[:, None]
     de = np.where(p_moved[:, None, :], true_d, 0.0).sum(-1) / np.maximum(n_movers, 1)
-    e_shaping = rewards.evader_shaping(de, n_movers > 0, config.rc, config.rd)
+    e_shaping = rewards.evader_shaping(de, n_movers > 0, rc, rd)
 
     # 4. Boundary penalty and statuses.
-    p_boundary = rewards.boundary_penalty(p_blocked, config.rc, config.rd)
-    e_boundary = rewards.boundary_penalty(e_blocked, config.rc, config.rd)
+    p_boundary = rewards.boundary_penalty(p_blocked, rc, rd)
+    e_boundary = rewards.boundary_penalty(e_blocked, rc, rd)
     p_in_play = p_moved & ~p_exit
     e_in_play = e_moved & ~e_exit
 
@@ -274,7 +324,7 @@ def transition(
         & p_in_play[:, :, None]
         & e_in_play[:, None, :]
     )
-    p_capture, e_capture, captured = rewards.capture_terms(same_cell, config.r0)
+    p_capture, e_capture, captured = rewards.capture_terms(same_cell, Rules.col(rules.r0, 2))
     e_in_play = e_in_play & ~captured
 
     # 6. Termination and truncation.
@@ -283,7 +333,7 @@ def transition(
     no_evader = ~e_in_play.any(-1)
     no_pursuer = ~p_in_play.any(-1)
     terminated = no_evader | no_pursuer
-    truncated = ~terminated & (t >= config.max_steps)
+    truncated = ~terminated & (t >= rules.max_steps)
     outcome = np.full(len(t), RUNNING, dtype=np.int8)
     outcome[truncated] = TRUNCATED
     outcome[no_pursuer] = PURSUERS_GONE

@@ -27,6 +27,7 @@ import mujoco
 import numpy as np
 
 from crs_mujoco.config import EnvConfig
+from crs_mujoco.rules import Rules, as_rules
 
 MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
 if not MODELS_DIR.is_dir():  # installed as a wheel: the MJCF ships inside the package
@@ -222,24 +223,37 @@ def tile_origins(num_envs: int, arena_size: tuple[int, int]) -> np.ndarray:
     return np.stack([(b % cols) * pitch[0], (b // cols) * pitch[1]], -1)
 
 
-def build_model(config: EnvConfig, num_envs: int) -> mujoco.MjModel:
+def build_model(config: EnvConfig | Rules, num_envs: int) -> mujoco.MjModel:
     """Compile `num_envs` tiled copies of the env MJCF into one MjModel.
 
+    With per-env `Rules`, env b's tile is composed from its own config (its walls).
     Names inside env b are prefixed `block_{b // TILE_BLOCK}/env_{b}/`.
     """
-    child = env_spec(config)
+    rules = as_rules(config)
+    config = rules.shape
+    children: dict = {}
+
+    def child_of(b: int) -> mujoco.MjSpec:
+        cfg = rules.config_of(b)
+        key = (cfg.arena_size, cfg.n_pursuers, cfg.n_evaders, cfg.boundary)
+        if key not in children:
+            children[key] = env_spec(cfg)
+        return children[key]
+
+    child = child_of(0)
     origins = tile_origins(num_envs, config.arena_size)
     world = mujoco.MjSpec.from_string(env_xml_header(child))
     for start in range(0, num_envs, TILE_BLOCK):
         block = mujoco.MjSpec.from_string(env_xml_header(child))
         for b in range(start, min(start + TILE_BLOCK, num_envs)):
             frame = block.worldbody.add_frame(pos=[*origins[b], 0.0])
-            block.attach(child.copy(), frame=frame, prefix=f"env_{b}/")
+            block.attach(child_of(b).copy(), frame=frame, prefix=f"env_{b}/")
         world.attach(
             block, frame=world.worldbody.add_frame(), prefix=f"block_{start // TILE_BLOCK}/"
         )
     period_s = child.option.timestep
     model = world.compile()
+    children.clear()
     del world, block, child
     gc.collect()
     _release_freed_memory()
@@ -277,10 +291,12 @@ def env_xml_header(child: mujoco.MjSpec) -> str:
 class TiledPhysics:
     """One MjModel / MjData holding every env; agent positions as a (B, N, 2) view."""
 
-    def __init__(self, config: EnvConfig, num_envs: int) -> None:
+    def __init__(self, config: EnvConfig | Rules, num_envs: int) -> None:
+        self.rules = as_rules(config)
+        config = self.rules.shape
         self.config = config
         self.num_envs = num_envs
-        self.model = build_model(config, num_envs)
+        self.model = build_model(self.rules, num_envs)
         self.data = mujoco.MjData(self.model)
         n_agents = config.n_agents
         names = agent_names(config)

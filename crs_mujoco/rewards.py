@@ -8,16 +8,22 @@ from __future__ import annotations
 import numpy as np
 
 
+def _span(rc, rd):
+    """rd - rc, with 1 where rd == rc: that middle band is empty, its formula never used."""
+    span = np.subtract(rd, rc)
+    return np.where(span > 0, span, 1.0)
+
+
 def pursuer_shaping(dp: np.ndarray, any_seen: np.ndarray, rc: float, rd: float) -> np.ndarray:
     """Relative-distance reward of a pursuer (eq. 8).
 
     dp: mean perceived distance (cells) over the evaders it does not perceive as
-    missing; any_seen: False where every evader is missing. Same shapes, any.
+    missing; any_seen: False where every evader is missing. Same shapes, any; rc and rd
+    scalars or arrays broadcasting against them (per-env values).
     (rc - DP)/rc if DP <= rc; -(DP - rc)/(rd - rc) if rc < DP <= rd; else -(rd - rc)/rc.
     """
     far = -(rd - rc) / rc
-    # With rd == rc the middle band is empty, so its formula is never used.
-    mid = -(dp - rc) / (rd - rc) if rd > rc else far
+    mid = -(dp - rc) / _span(rc, rd)
     out = np.where(dp <= rc, (rc - dp) / rc, np.where(dp <= rd, mid, far))
     return np.where(any_seen, out, far)
 
@@ -30,7 +36,7 @@ def evader_shaping(de: np.ndarray, any_pursuer: np.ndarray, rc: float, rd: float
     -(rc - DE)/rc if DE <= rc; (DE - rc)/(rd - rc) if rc < DE <= rd; else (rd - rc)/rc.
     """
     far = (rd - rc) / rc
-    mid = (de - rc) / (rd - rc) if rd > rc else far
+    mid = (de - rc) / _span(rc, rd)
     out = np.where(de <= rc, -(rc - de) / rc, np.where(de <= rd, mid, far))
     return np.where(any_pursuer, out, far)
 

@@ -44,8 +44,13 @@ def distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.sqrt((diff * diff).sum(-1))
 
 
+def _per_env(value):
+    """A scalar as it is; (B,) per-env values shaped to broadcast against (B, NP, NE)."""
+    return value if np.ndim(value) == 0 else np.reshape(value, (-1, 1, 1))
+
+
 def ring_index(t: np.ndarray, history_len: int) -> np.ndarray:
-    """Slot of time t in the evader-position ring buffer of length tau + 1."""
+    """Slot of time t in the evader-position ring buffer (of length H > tau)."""
     return t % history_len
 
 
@@ -55,26 +60,27 @@ def perceive(
     evader_in_play: np.ndarray,
     history: np.ndarray,
     t: np.ndarray,
-    rc: float,
-    rd: float,
-    tau: int,
+    rc,
+    rd,
+    tau,
 ) -> Perception:
     """Apply the rc / rd / tau bands.
 
     pursuer_pos: (B, NP, 2) int64 cells; evader_pos: (B, NE, 2) int64 cells, true
-    positions at time t; evader_in_play: (B, NE) bool; history: (B, tau+1, NE, 2) int64,
-    slot `t % (tau+1)` holds the evaders' true positions at time t; t: (B,) int64 steps.
+    positions at time t; evader_in_play: (B, NE) bool; history: (B, H, NE, 2) int64 with
+    H > tau, slot `t % H` holds the evaders' true positions at time t; t: (B,) int64 steps.
+    rc, rd (cells) and tau (steps): scalars, or (B,) arrays of per-env values.
     """
     p = pursuer_pos[:, :, None, :]
     true_d = distance(p, evader_pos[:, None, :, :])
-    fresh = true_d <= rc
-    delayed = ~fresh & (true_d <= rd) & (t >= tau)[:, None, None]
+    fresh = true_d <= _per_env(rc)
+    delayed = ~fresh & (true_d <= _per_env(rd)) & (t >= tau)[:, None, None]
     in_play = evader_in_play[:, None, :]
     fresh &= in_play
     delayed &= in_play
 
     rows = np.arange(len(t))
-    stale = history[rows, ring_index(t - tau, tau + 1)]  # (B, NE, 2): true positions at t - tau
+    stale = history[rows, ring_index(t - tau, history.shape[1])]  # (B, NE, 2): at t - tau
     position = np.where(fresh[..., None], evader_pos[:, None], p)
     position = np.where(delayed[..., None], stale[:, None], position)
     seen = fresh | delayed

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -266,6 +267,7 @@ class Side:
 
 def _episode_record(
     run: int,
+    cell: int,
     seed: int,
     phase: str,
     index: int,
@@ -277,6 +279,7 @@ def _episode_record(
 ) -> dict:
     return {
         "run": run,
+        "cell": cell,
         "seed": seed,
         "phase": phase,
         "episode": index,
@@ -291,13 +294,44 @@ def _episode_record(
     }
 
 
-class Trainer:
-    """K runs of one RunConfig, trained and tested in lockstep. See the module docstring."""
+COMMON_FIELDS = (
+    "dqn",
+    "pursuer_policy",
+    "evader_policy",
+    "frozen",
+    "train_episodes",
+    "test_episodes",
+    "device",
+    "checkpoint_every",
+)
+"""RunConfig fields that every cell of one Trainer shares (cells differ in env and seeds)."""
 
-    def __init__(self, run: RunConfig) -> None:
-        self.run = run
+
+class Trainer:
+    """Runs trained and tested in lockstep: every seed of every cell. See the module docstring.
+
+    `run` is one RunConfig (its seeds are the runs) or a sequence of them ("cells":
+    configurations x seeds), which must agree on COMMON_FIELDS and whose envs must
+    share the shape fields of `rules.SHAPE_FIELDS`.
+    """
+
+    def __init__(self, run: RunConfig | Sequence[RunConfig]) -> None:
+        self.cells = [run] if isinstance(run, RunConfig) else list(run)
+        if not self.cells:
+            raise ValueError("Trainer needs at least one RunConfig")
+        for c, cell in enumerate(self.cells):
+            for name in COMMON_FIELDS:
+                if getattr(cell, name) != getattr(self.cells[0], name):
+                    raise ValueError(
+                        f"cells of one Trainer must share {name}: cell 0 has "
+                        f"{getattr(self.cells[0], name)!r}, cell {c} has {getattr(cell, name)!r}"
+                    )
+        run = self.run = self.cells[0]
+        self.members = [(c, s) for c, cell in enumerate(self.cells) for s in cell.seeds]
+        """(cell index, seed) of each run, in env order."""
+        self.games = [self.cells[c].game for c, _ in self.members]
         self.device = run.torch_device()
-        seeds = list(run.seeds)
+        seeds = [s for _, s in self.members]
         streams = [_run_streams(s) for s in seeds]
         self.rngs = [rng for rng, _ in streams]
         inits = [init for _, init in streams]
@@ -318,9 +352,11 @@ class Trainer:
     # -- phases -------------------------------------------------------------------------
     def _start_phase(self, phase: str) -> None:
         self.phase = phase
-        seeds = list(self.run.seeds) if phase == "train" else [test_seed(s) for s in self.run.seeds]
+        seeds = [s for _, s in self.members]
+        if phase != "train":
+            seeds = [test_seed(s) for s in seeds]
         if self.env is None:
-            self.env = BatchedPursuit(self.run.game, self.K)
+            self.env = BatchedPursuit(self.games, self.K)
         self.env.reset(seed=seeds)
         self.done_count[:] = 0
         self.p_return[:] = 0.0
@@ -391,7 +427,8 @@ class Trainer:
             self.records.append(
                 _episode_record(
                     b,
-                    run.seeds[b],
+                    self.members[b][0],
+                    self.members[b][1],
                     self.phase,
                     int(self.done_count[b]),
                     info,
@@ -415,11 +452,12 @@ class Trainer:
             [r["evader_exit"] for r in rows],
         )
         per_run = []
-        for k, seed in enumerate(self.run.seeds):
+        for k, (cell, seed) in enumerate(self.members):
             mine = [r for r in rows if r["run"] == k]
             if mine:
                 per_run.append(
                     {
+                        "cell": cell,
                         "seed": seed,
                         **summarize(
                             [r["success"] for r in mine],
@@ -458,7 +496,7 @@ class Trainer:
                     },
                 }
         return {
-            "run": self.run.to_dict(),
+            "runs": [cell.to_dict() for cell in self.cells],
             "learners": learners,
             "rngs": [rng.bit_generator.state for rng in self.rngs],
             "phase": self.phase,
@@ -472,8 +510,8 @@ class Trainer:
         }
 
     def load_state_dict(self, state: dict) -> None:
-        saved = RunConfig.from_dict(state["run"])
-        if saved != self.run:
+        saved = [RunConfig.from_dict(d) for d in state["runs"]]
+        if saved != self.cells:
             raise ValueError("checkpoint was written by a different run configuration")
         for name, side in self.sides.items():
             if side.learner is None:
@@ -500,7 +538,7 @@ class Trainer:
             rng.bit_generator.state = st
         self.phase = state["phase"]
         if state["env"] is not None:
-            self.env = BatchedPursuit(self.run.game, self.K)
+            self.env = BatchedPursuit(self.games, self.K)
             self.env.restore(state["env"])
         self.done_count = state["done_count"].copy()
         self.env_steps = state["env_steps"].copy()
