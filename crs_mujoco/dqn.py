@@ -234,14 +234,24 @@ class MemberAdam:
         t = self.step_count.clamp(min=1)
         c1 = 1 - self.b1**t
         c2 = 1 - self.b2**t
+        every = bool(active.all())
         for p, m, v in zip(self.params, self.m, self.v):
             shape = (-1,) + (1,) * (p.dim() - 1)
-            on = active.view(shape)
             g = p.grad if p.grad is not None else torch.zeros_like(p)
-            m.copy_(torch.where(on, self.b1 * m + (1 - self.b1) * g, m))
-            v.copy_(torch.where(on, self.b2 * v + (1 - self.b2) * g * g, v))
-            denom = (v / c2.view(shape)).sqrt() + self.eps
-            p.sub_(torch.where(on, self.lr * (m / c1.view(shape)) / denom, torch.zeros_like(p)))
+            # The same arithmetic whether or not every member steps, so that a member's
+            # numbers do not depend on which other members step with it.
+            m_new = self.b1 * m + (1 - self.b1) * g
+            v_new = self.b2 * v + (1 - self.b2) * g * g
+            if not every:
+                on = active.view(shape)
+                m_new = torch.where(on, m_new, m)
+                v_new = torch.where(on, v_new, v)
+            m.copy_(m_new)
+            v.copy_(v_new)
+            delta = self.lr * (m / c1.view(shape)) / ((v / c2.view(shape)).sqrt() + self.eps)
+            if not every:
+                delta = torch.where(active.view(shape), delta, 0.0)
+            p.sub_(delta)
 
     def state_dict(self) -> dict:
         return {"step_count": self.step_count, "m": self.m, "v": self.v}

@@ -164,6 +164,16 @@ def train(run: RunConfig, out: Path, provenance: dict, progress: bool = True) ->
     return summary
 
 
+def _check_same_shapes(saved: EnvConfig, wanted: EnvConfig, path: Path) -> None:
+    """A network only fits a game with the agent counts and observation it was trained on."""
+    for name in ("n_pursuers", "n_evaders", "observation", "arena_size"):
+        if getattr(saved, name) != getattr(wanted, name):
+            raise ValueError(
+                f"{path} was trained with {name}={getattr(saved, name)!r}, but the run's config "
+                f"has {name}={getattr(wanted, name)!r}: its networks do not fit"
+            )
+
+
 def evaluate(
     run_dir: Path,
     episodes: int | None,
@@ -179,6 +189,8 @@ def evaluate(
     if not cfg_path.is_file():
         raise ValueError(f"{run_dir} is not a run folder: no config.json")
     trained = RunConfig.from_dict(json.loads(cfg_path.read_text())["run"])
+    if episodes is not None and episodes < 1:
+        raise ValueError(f"--episodes={episodes} is invalid: expected >= 1")
     p = pursuer_policy or trained.pursuer_policy
     e = evader_policy or trained.evader_policy
     run = dataclasses.replace(
@@ -196,9 +208,9 @@ def evaluate(
         policy_path = run_dir / "policy.pt"
         if not policy_path.is_file():
             raise ValueError(f"{run_dir} has no policy.pt: train it to the end first")
-        networks = torch.load(policy_path, map_location=trainer.device, weights_only=False)[
-            "networks"
-        ]
+        stored = torch.load(policy_path, map_location=trainer.device, weights_only=False)
+        _check_same_shapes(RunConfig.from_dict(stored["run"]).game, trained.game, policy_path)
+        networks = stored["networks"]
     for side in needs:
         if (
             getattr(run, f"{side}_policy") != getattr(trained, f"{side}_policy")

@@ -36,7 +36,7 @@ from crs_mujoco.batched import BatchedPursuit
 from crs_mujoco.config import EnvConfig
 from crs_mujoco.dqn import DQNConfig, SideLearner
 from crs_mujoco.metrics import summarize
-from crs_mujoco.moves import EVADER_MOVES, N_EVADER_MOVES, N_PURSUER_MOVES, PURSUER_MOVES
+from crs_mujoco.moves import EVADER_MOVES, HOVER, N_EVADER_MOVES, N_PURSUER_MOVES, PURSUER_MOVES
 from crs_mujoco.policies import greedy
 
 POLICIES = ("crs-dqn", "dqn", "rule", "random")
@@ -77,6 +77,8 @@ class RunConfig:
     """'auto' (CUDA when torch sees it, else CPU), 'cpu' or 'cuda'."""
     checkpoint_every: int = 100
     """Training episodes (of the slowest run) between checkpoints."""
+    torch_threads: int = 1
+    """CPU threads for torch (1 was fastest for these small batched matmuls on 2 cores)."""
 
     def __post_init__(self) -> None:
         for name in ("seeds", "frozen"):
@@ -92,14 +94,17 @@ class RunConfig:
         for side in self.frozen:
             if side not in SIDES:
                 raise ValueError(f"RunConfig.frozen has {side!r}: expected sides among {SIDES}")
-        for name in ("train_episodes", "test_episodes", "checkpoint_every"):
+        for name, least in (
+            ("train_episodes", 0),
+            ("test_episodes", 0),
+            ("checkpoint_every", 1),
+            ("torch_threads", 1),
+        ):
             value = getattr(self, name)
-            if (
-                not isinstance(value, int)
-                or isinstance(value, bool)
-                or value < (1 if name == "checkpoint_every" else 0)
-            ):
-                raise ValueError(f"RunConfig.{name}={value!r} is invalid: expected an integer >= 0")
+            if not isinstance(value, int) or isinstance(value, bool) or value < least:
+                raise ValueError(
+                    f"RunConfig.{name}={value!r} is invalid: expected an integer >= {least}"
+                )
         if not self.seeds or not all(
             isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in self.seeds
         ):
@@ -201,21 +206,31 @@ class Side:
         return t.reshape(t.shape[0] * t.shape[1], 1, *t.shape[2:])
 
     def act(
-        self, obs: core.Observation, eps: np.ndarray, rngs: list[np.random.Generator]
+        self,
+        obs: core.Observation,
+        eps: np.ndarray,
+        rngs: list[np.random.Generator],
+        active: np.ndarray,
     ) -> np.ndarray:
-        """Moves (K, N) for every run; eps: (K,) exploration rate per run."""
+        """Moves (K, N) for every run; eps: (K,) exploration rate per run.
+
+        Only the runs in `active` ((K,) bool) draw from their streams, as each would
+        alone; the others (idle until the slowest run ends its phase) hover.
+        """
         vec, allowed = self._obs(obs)
         if self.policy == "rule":
             aim = obs.pursuer_aim if self.side == "pursuer" else obs.evader_aim
             return greedy(aim, allowed, self.table, flee=self.side == "evader")
         K, N = allowed.shape[:2]
-        # per agent, from each run's own stream: one explore draw, then move weights
-        u = np.stack([rng.random(N * (1 + self.n_moves)) for rng in rngs])
+        # per agent, from each active run's own stream: one explore draw, then move weights
+        u = np.zeros((K, N * (1 + self.n_moves)))
+        for k in np.flatnonzero(active):
+            u[k] = rngs[k].random(N * (1 + self.n_moves))
         explore_u = u[:, :N]
         weights = u[:, N:].reshape(K, N, self.n_moves)
         random_moves = (weights * allowed).argmax(-1)  # uniform over the allowed moves
         if self.policy == "random":
-            return random_moves
+            return np.where(active[:, None], random_moves, HOVER)
         q_moves = (
             self.learner.greedy(self._to_members(vec.astype(np.float32)), self._to_members(allowed))
             .reshape(K, N)
@@ -223,7 +238,7 @@ class Side:
             .numpy()
         )
         explore = explore_u < eps[:, None]
-        return np.where(explore, random_moves, q_moves)
+        return np.where(active[:, None], np.where(explore, random_moves, q_moves), HOVER)
 
     def store(self, runs: np.ndarray, obs, actions, result, final_obs) -> None:
         """Transitions of the agents that moved, for the runs in `runs` ((K,) bool)."""
@@ -255,7 +270,10 @@ class Side:
         batch = learner.config.batch_size
         per = 1 if self.shared else self.n_agents
         active = np.repeat(active_runs, per) & (learner.buffer.size >= batch)
-        u = np.stack([rng.random(batch * per) for rng in rngs]).reshape(-1, batch)
+        u = np.zeros((len(active_runs), batch * per))
+        for k in np.flatnonzero(active_runs):  # only the runs that update draw, as alone
+            u[k] = rngs[k].random(batch * per)
+        u = u.reshape(-1, batch)
         if not active.any():
             return np.full(len(active_runs), np.nan)
         loss = learner.update(active, u).cpu().numpy().reshape(len(active_runs), per).mean(-1)
@@ -303,6 +321,7 @@ COMMON_FIELDS = (
     "test_episodes",
     "device",
     "checkpoint_every",
+    "torch_threads",
 )
 """RunConfig fields that every cell of one Trainer shares (cells differ in env and seeds)."""
 
@@ -331,6 +350,8 @@ class Trainer:
         """(cell index, seed) of each run, in env order."""
         self.games = [self.cells[c].game for c, _ in self.members]
         self.device = run.torch_device()
+        if self.device.type == "cpu":
+            torch.set_num_threads(run.torch_threads)
         seeds = [s for _, s in self.members]
         streams = [_run_streams(s) for s in seeds]
         self.rngs = [rng for rng, _ in streams]
@@ -399,7 +420,7 @@ class Trainer:
             if training and side.learning:
                 eps = run.dqn.epsilon(self.done_count)
                 eps_now = eps
-            actions[name] = side.act(obs, eps, self.rngs)
+            actions[name] = side.act(obs, eps, self.rngs, active)
         # step
         result = env.step(actions["pursuer"], actions["evader"])
         # store and learn
@@ -532,7 +553,9 @@ class Trainer:
                 setattr(
                     ln.buffer,
                     key,
-                    value.copy() if isinstance(value, np.ndarray) else value.to(self.device),
+                    value.copy()
+                    if isinstance(value, np.ndarray)
+                    else value.to(self.device).clone(),
                 )
         for rng, st in zip(self.rngs, state["rngs"]):
             rng.bit_generator.state = st

@@ -1,0 +1,502 @@
+"""Run folders (`crs_mujoco.runs`) and the `crs-mujoco train` / `eval` commands.
+
+Every training here uses a tiny preset written to a temporary folder: a 30 x 30 walled
+arena, episodes of at most 20 steps, 4 training and 3 test episodes per run.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+from importlib.metadata import version
+from pathlib import Path
+
+import pytest
+import torch
+
+from crs_mujoco import runs
+from crs_mujoco.cli import main
+from crs_mujoco.dqn import SideLearner
+from crs_mujoco.metrics import summarize
+from crs_mujoco.records import provenance, write_json
+from crs_mujoco.trainer import RunConfig, Side, Trainer
+
+TINY = """\
+[env]
+arena_size = [30, 30]
+max_steps = 20
+boundary = "wall"
+pursuer_mask = "halfplane"
+evader_mask = "halfplane"
+n_pursuers = {n_pursuers}
+
+[dqn]
+hidden = [16]
+batch_size = 8
+buffer_size = 200
+learning_starts = 20
+target_sync = 10
+eps_decay_episodes = 4
+
+[run]
+pursuer_policy = "crs-dqn"
+evader_policy = "{evader}"
+train_episodes = 4
+test_episodes = 3
+seeds = [0, 1]
+device = "cpu"
+checkpoint_every = 1
+"""
+SUMMARY_KEYS = ("success_rate", "success_ci95", "mean_steps", "mean_steps_ci95", "exit_rate")
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _one_torch_thread():
+    # tiny matmuls are much slower with several threads on a busy machine
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
+def write_preset(folder: Path, n_pursuers: int = 2, evader: str = "rule") -> Path:
+    path = folder / f"tiny-{n_pursuers}p-{evader}.toml"
+    path.write_text(TINY.format(n_pursuers=n_pursuers, evader=evader))
+    return path
+
+
+def run_of(preset: Path, *overrides: str) -> RunConfig:
+    sections = runs.load_preset(str(preset))
+    for item in overrides:
+        runs.apply_override(sections, item)
+    return runs.build_run(sections)
+
+
+def train_cli(preset: Path, out: Path, *extra: str) -> Path:
+    return main(["train", "--preset", str(preset), "--out", str(out), "--quiet", *extra])
+
+
+def read_csv(path: Path) -> list[dict]:
+    with path.open(newline="") as f:
+        return list(csv.DictReader(f))
+
+
+@pytest.fixture(scope="module")
+def presets(tmp_path_factory) -> Path:
+    return tmp_path_factory.mktemp("presets")
+
+
+@pytest.fixture(scope="module")
+def trained(presets, tmp_path_factory) -> Path:
+    """A finished run folder (2 seeds, crs-dqn pursuers vs the rule evader). Read only."""
+    out = tmp_path_factory.mktemp("trained") / "run"
+    assert train_cli(write_preset(presets), out) == out
+    return out
+
+
+# ---------------------------------------------------------------- train
+
+
+def test_train_writes_a_self_describing_run_folder(trained, presets):
+    names = {p.name for p in trained.iterdir()}
+    assert {"config.json", "checkpoint.pt", "policy.pt", "episodes.csv", "summary.json"} <= names
+    assert not any(n.startswith(".") for n in names), "a temporary file was left behind"
+
+    run = run_of(write_preset(presets))
+    config = json.loads((trained / "config.json").read_text())
+    assert config["run"] == run.to_dict()
+    assert config["run"]["seeds"] == [0, 1]
+    assert config["versions"]["torch"] == version("torch")
+    assert config["versions"]["crs-mujoco"] == version("crs-mujoco")
+    assert "python" in config
+    if (Path(runs.__file__).parent.parent / ".git").exists():
+        assert re.fullmatch(r"[0-9a-f]{40}", config["git_revision"])
+    else:
+        assert "git_revision" in config
+
+    rows = read_csv(trained / "episodes.csv")
+    assert len(rows) == 2 * (4 + 3)
+    assert sorted(r["phase"] for r in rows).count("test") == 2 * 3
+    assert {r["seed"] for r in rows} == {"0", "1"}
+
+    summary = json.loads((trained / "summary.json").read_text())
+    test = [r for r in rows if r["phase"] == "test"]
+    expected = summarize(
+        [r["success"] == "True" for r in test],
+        [int(r["steps"]) for r in test],
+        [r["evader_exit"] == "True" for r in test],
+    )
+    for key in SUMMARY_KEYS:
+        assert summary[key] == pytest.approx(expected[key])
+    assert summary["episodes"] == 6
+    assert [p["seed"] for p in summary["per_run"]] == [0, 1]
+
+    policy = torch.load(trained / "policy.pt", weights_only=False)
+    assert policy["run"] == run.to_dict()
+    assert set(policy["networks"]) == {"pursuer"}  # the rule evader has no network
+    checkpoint = torch.load(trained / "checkpoint.pt", weights_only=False)
+    assert checkpoint["phase"] == "done"
+    assert len(checkpoint["records"]) == len(rows)
+
+
+def test_train_options_override_the_preset(presets, tmp_path, capsys):
+    out = tmp_path / "run"
+    train_cli(
+        write_preset(presets),
+        out,
+        "--episodes",
+        "2",
+        "--test-episodes",
+        "1",
+        "--seeds",
+        "3",
+        "--evader-policy",
+        "random",
+        "--set",
+        "dqn.lr=3e-4",
+        "--set",
+        "max_steps=15",
+        "--set",
+        "hidden=[8, 8]",
+    )
+    run = RunConfig.from_dict(json.loads((out / "config.json").read_text())["run"])
+    assert (run.train_episodes, run.test_episodes, run.seeds) == (2, 1, (0, 1, 2))
+    assert run.evader_policy == "random" and run.pursuer_policy == "crs-dqn"
+    assert (run.dqn.lr, run.env.max_steps, run.dqn.hidden) == (3e-4, 15, (8, 8))
+    assert len(read_csv(out / "episodes.csv")) == 3 * (2 + 1)
+    printed = capsys.readouterr().out
+    assert "success rate" in printed and "training 3 run(s)" in printed
+
+
+def test_rerun_into_the_same_folder_resumes_without_redoing_work(
+    trained, presets, tmp_path, monkeypatch, capsys
+):
+    out = tmp_path / "run"
+    shutil.copytree(trained, out)
+    before = (out / "episodes.csv").read_bytes()
+
+    def refuse(self):
+        raise AssertionError("a finished run was stepped again")
+
+    monkeypatch.setattr(Trainer, "_lockstep", refuse)
+    train_cli(write_preset(presets), out)
+    assert "resuming" in capsys.readouterr().out
+    assert (out / "episodes.csv").read_bytes() == before
+    assert json.loads((out / "summary.json").read_text()) == json.loads(
+        (trained / "summary.json").read_text()
+    )
+
+
+def test_another_configuration_into_the_same_folder_is_refused(trained, presets, tmp_path):
+    out = tmp_path / "run"
+    shutil.copytree(trained, out)
+    config = (out / "config.json").read_bytes()
+    with pytest.raises(SystemExit, match="different configuration"):
+        train_cli(write_preset(presets), out, "--episodes", "5")
+    with pytest.raises(SystemExit, match="different configuration"):
+        train_cli(write_preset(presets), out, "--set", "dqn.gamma=0.9")
+    assert (out / "config.json").read_bytes() == config
+
+
+def test_a_killed_training_finishes_exactly_as_an_uninterrupted_one(trained, presets, tmp_path):
+    run = run_of(write_preset(presets))
+    for stop in (3, 2 * 4 + 1):  # in the training phase, then in the test phase
+        out = tmp_path / f"killed-{stop}"
+        trainer = Trainer(run)
+        while len(trainer.records) < stop:
+            assert trainer.advance()
+        # what a killed `train` leaves: its config and its last checkpoint
+        write_json(out / "config.json", {"run": run.to_dict(), **provenance()})
+        runs.save_torch(out / "checkpoint.pt", trainer.state_dict())
+        summary = runs.train(run, out, provenance(), progress=False)
+        assert (out / "episodes.csv").read_text() == (trained / "episodes.csv").read_text()
+        assert summary == json.loads((trained / "summary.json").read_text())
+        a = torch.load(out / "policy.pt", weights_only=False)["networks"]["pursuer"]
+        b = torch.load(trained / "policy.pt", weights_only=False)["networks"]["pursuer"]
+        assert all(torch.equal(a[k], b[k]) for k in b)
+
+
+def test_an_interrupted_train_command_resumes_from_its_own_checkpoint(
+    trained, presets, tmp_path, monkeypatch, capsys
+):
+    out = tmp_path / "run"
+    calls = {"n": 0}
+    advance = Trainer.advance
+
+    def killed_after_a_while(self):
+        calls["n"] += 1
+        if calls["n"] == 60:
+            raise KeyboardInterrupt
+        return advance(self)
+
+    monkeypatch.setattr(Trainer, "advance", killed_after_a_while)
+    with pytest.raises(KeyboardInterrupt):
+        train_cli(write_preset(presets), out)
+    assert (out / "checkpoint.pt").is_file() and not (out / "summary.json").exists()
+    monkeypatch.setattr(Trainer, "advance", advance)
+    train_cli(write_preset(presets), out)
+    assert "resuming" in capsys.readouterr().out
+    assert (out / "episodes.csv").read_text() == (trained / "episodes.csv").read_text()
+
+
+# ---------------------------------------------------------------- eval
+
+
+def test_eval_of_a_trained_run_replays_its_test_phase(trained, tmp_path):
+    out = main(["eval", "--run", str(trained), "--out", str(tmp_path / "eval"), "--quiet"])
+    assert out == tmp_path / "eval"
+    trained_test = [r for r in read_csv(trained / "episodes.csv") if r["phase"] == "test"]
+    evaluated = read_csv(out / "episodes.csv")
+    key = lambda r: (r["run"], r["episode"])  # noqa: E731
+    assert sorted(evaluated, key=key) == sorted(trained_test, key=key)
+    config = json.loads((out / "config.json").read_text())
+    assert config["source"] == str(trained) and "versions" in config
+    summary = json.loads((out / "summary.json").read_text())
+    assert {k: summary[k] for k in SUMMARY_KEYS} == {
+        k: json.loads((trained / "summary.json").read_text())[k] for k in SUMMARY_KEYS
+    }
+
+
+@pytest.mark.parametrize(
+    "options, folder",
+    [
+        (["--pursuer-policy", "random"], "eval-random-vs-rule"),
+        (["--pursuer-policy", "rule"], "eval-rule-vs-rule"),
+        (["--evader-policy", "random"], "eval-crs-dqn-vs-random"),
+    ],
+)
+def test_eval_of_fixed_policies_on_a_run(trained, tmp_path, options, folder):
+    run = tmp_path / "run"
+    shutil.copytree(trained, run)
+    out = main(["eval", "--run", str(run), "--episodes", "5", "--quiet", *options])
+    assert out == run / folder
+    rows = read_csv(out / "episodes.csv")
+    assert len(rows) == 2 * 5 and {r["phase"] for r in rows} == {"test"}
+    summary = json.loads((out / "summary.json").read_text())
+    assert all(k in summary for k in SUMMARY_KEYS) and summary["episodes"] == 10
+
+
+@pytest.mark.parametrize(
+    "options, match",
+    [
+        (["--evader-policy", "crs-dqn"], "evader policy 'crs-dqn' was not trained"),
+        (["--pursuer-policy", "dqn"], "pursuer policy 'dqn' was not trained"),
+        (["--pursuer-policy", "ppo"], r"RunConfig\.pursuer_policy='ppo'"),
+    ],
+)
+def test_eval_refuses_a_policy_the_run_did_not_train(trained, tmp_path, options, match):
+    with pytest.raises(SystemExit, match=match):
+        main(["eval", "--run", str(trained), "--out", str(tmp_path / "e"), "--quiet", *options])
+    assert not (tmp_path / "e").exists()
+
+
+def test_eval_refuses_a_folder_that_is_not_a_finished_run(trained, tmp_path):
+    with pytest.raises(SystemExit, match="not a run folder"):
+        main(["eval", "--run", str(tmp_path), "--quiet"])
+    unfinished = tmp_path / "unfinished"
+    unfinished.mkdir()
+    shutil.copy(trained / "config.json", unfinished / "config.json")
+    with pytest.raises(SystemExit, match="no policy.pt"):
+        main(["eval", "--run", str(unfinished), "--quiet"])
+    # fixed policies need no networks
+    main(
+        ["eval", "--run", str(unfinished), "--pursuer-policy", "rule", "--episodes", "1", "--quiet"]
+    )
+
+
+# ---------------------------------------------------------------- bad input
+
+
+@pytest.mark.parametrize(
+    "options, match",
+    [
+        (["--preset", "no-such-preset"], "unknown preset 'no-such-preset'"),
+        (["--set", "nope=1"], "'nope' is not a field"),
+        (["--set", "env.lr=1"], "'env.lr' is not a field"),
+        (["--set", "lr"], "--set expects field=value"),
+        (["--set", "dqn.lr=-1"], r"DQNConfig\.lr=-1"),
+        (["--set", "env.rc=0"], r"EnvConfig\.rc=0"),
+        (["--pursuer-policy", "ppo"], r"RunConfig\.pursuer_policy='ppo'"),
+        (["--evader-policy", "greedy"], r"RunConfig\.evader_policy='greedy'"),
+        (["--seeds", "0"], "--seeds=0 must be >= 1"),
+        (["--episodes", "-1"], r"RunConfig\.train_episodes=-1"),
+    ],
+)
+def test_bad_train_input_is_a_clear_error(presets, tmp_path, options, match):
+    argv = ["train", "--preset", str(write_preset(presets)), "--out", str(tmp_path / "r")]
+    with pytest.raises(SystemExit, match=match):
+        main([*argv, "--quiet", *options])
+    assert not (tmp_path / "r").exists()
+
+
+def test_a_preset_with_an_unknown_field_or_section_is_refused(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[dqn]\nalpha = 0.1\n")
+    with pytest.raises(SystemExit, match=r"DQNConfig: unknown field\(s\) \['alpha'\]"):
+        main(["train", "--preset", str(bad), "--out", str(tmp_path / "r"), "--quiet"])
+    bad.write_text("[learner]\nlr = 0.1\n")
+    with pytest.raises(SystemExit, match=r"unknown section\(s\) \['learner'\]"):
+        main(["train", "--preset", str(bad), "--out", str(tmp_path / "r"), "--quiet"])
+
+
+def test_shipped_presets_build():
+    assert {"paper", "smoke", "walled"} <= set(runs.preset_names())
+    for name in runs.preset_names():
+        run = runs.build_run(runs.load_preset(name))
+        assert run.pursuer_policy in ("crs-dqn", "dqn")
+    assert runs.build_run(runs.load_preset("paper")) == RunConfig()
+
+
+def test_bad_input_through_the_command_line_prints_a_message_not_a_traceback(presets, tmp_path):
+    env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+    for args, message in (
+        (["train", "--preset", "no-such-preset"], "error: unknown preset 'no-such-preset'"),
+        (
+            ["train", "--preset", str(write_preset(presets)), "--seeds", "0"],
+            "error: --seeds=0 must be >= 1",
+        ),
+    ):
+        done = subprocess.run(
+            [sys.executable, "-m", "crs_mujoco.cli", *args, "--out", str(tmp_path / "r")],
+            capture_output=True,
+            text=True,
+            env=env,
+            timeout=120,
+        )
+        assert done.returncode != 0
+        assert message in done.stderr
+        assert "Traceback" not in done.stderr
+
+
+# ---------------------------------------------------------------- networks that do not fit
+
+
+@pytest.fixture(scope="module")
+def two_and_three_pursuers(presets, tmp_path_factory) -> tuple[Path, Path]:
+    """Finished runs with 2 and with 3 pursuers, both sides learning CRS-DQN."""
+    root = tmp_path_factory.mktemp("agents")
+    folders = []
+    for n in (2, 3):
+        out = root / f"{n}p"
+        train_cli(
+            write_preset(presets, n, "crs-dqn"), out, "--episodes", "1", "--test-episodes", "1"
+        )
+        folders.append(out)
+    return folders[0], folders[1]
+
+
+def test_eval_with_a_policy_from_a_run_with_other_agent_counts_is_a_clear_error(
+    two_and_three_pursuers, tmp_path
+):
+    two, three = two_and_three_pursuers
+    run = tmp_path / "3p"
+    shutil.copytree(three, run)
+    shutil.copy(two / "policy.pt", run / "policy.pt")
+    # policy.pt records the run it came from: 2 pursuers, where this folder's config has 3
+    with pytest.raises(SystemExit, match="n_pursuers=2.*networks do not fit"):
+        main(["eval", "--run", str(run), "--quiet"])
+
+
+def test_eval_refuses_a_shared_pursuer_network_from_a_run_with_other_agent_counts(
+    presets, tmp_path
+):
+    two, three = tmp_path / "2p", tmp_path / "3p"
+    train_cli(write_preset(presets, 2, "rule"), two, "--episodes", "1", "--test-episodes", "1")
+    train_cli(write_preset(presets, 3, "rule"), three, "--episodes", "1", "--test-episodes", "1")
+    shutil.copy(two / "policy.pt", three / "policy.pt")
+    with pytest.raises(SystemExit):
+        main(["eval", "--run", str(three), "--quiet"])
+
+
+def test_resuming_from_a_checkpoint_of_another_run_is_a_clear_error(
+    two_and_three_pursuers, presets, tmp_path
+):
+    two, three = two_and_three_pursuers
+    preset = write_preset(presets, 3, "crs-dqn")
+    options = ("--episodes", "1", "--test-episodes", "1")
+    run = tmp_path / "3p"
+    shutil.copytree(three, run)
+    shutil.copy(two / "checkpoint.pt", run / "checkpoint.pt")
+    with pytest.raises(SystemExit, match="checkpoint was written by a different run configuration"):
+        train_cli(preset, run, *options)
+    # the right configuration around networks of the wrong size
+    state = torch.load(three / "checkpoint.pt", weights_only=False)
+    state["learners"]["evader"] = torch.load(two / "checkpoint.pt", weights_only=False)["learners"][
+        "evader"
+    ]
+    runs.save_torch(run / "checkpoint.pt", state)
+    with pytest.raises(SystemExit, match="checkpoint's evader networks do not fit"):
+        train_cli(preset, run, *options)
+
+
+# ---------------------------------------------------------------- a loss that is not finite
+
+
+def _record_checkpoints(monkeypatch, out: Path) -> list[tuple[bytes, int]]:
+    """(bytes, mtime_ns) of out/checkpoint.pt at the moment the bad loss is detected."""
+    seen = []
+    learn = Side.learn
+
+    def recording(self, active_runs, rngs):
+        try:
+            return learn(self, active_runs, rngs)
+        except FloatingPointError:
+            ckpt = out / "checkpoint.pt"
+            if ckpt.is_file():
+                seen.append((ckpt.read_bytes(), os.stat(ckpt).st_mtime_ns))
+            raise
+
+    monkeypatch.setattr(Side, "learn", recording)
+    return seen
+
+
+def _check_kept(out: Path, seen: list) -> None:
+    assert len(seen) == 1, "no checkpoint was written before the failure"
+    ckpt = out / "checkpoint.pt"
+    assert (ckpt.read_bytes(), os.stat(ckpt).st_mtime_ns) == seen[0]
+    assert not (out / "policy.pt").exists() and not (out / "summary.json").exists()
+    state = torch.load(ckpt, weights_only=False)
+    assert state["phase"] == "train" and 0 < len(state["records"]) < 2 * 4
+
+
+def test_a_nan_loss_stops_training_and_keeps_the_last_good_checkpoint(
+    presets, tmp_path, monkeypatch
+):
+    out = tmp_path / "run"
+    seen = _record_checkpoints(monkeypatch, out)
+    update = SideLearner.update
+    calls = {"n": 0}
+
+    def nan_after_a_while(self, active, uniforms):
+        calls["n"] += 1
+        loss = update(self, active, uniforms)
+        return loss * float("nan") if calls["n"] >= 40 else loss
+
+    monkeypatch.setattr(SideLearner, "update", nan_after_a_while)
+    with pytest.raises(SystemExit, match="not finite") as err:
+        train_cli(write_preset(presets), out)
+    assert "last good checkpoint is kept" in str(err.value)
+    assert str(out / "checkpoint.pt") in str(err.value)
+    _check_kept(out, seen)
+
+
+def test_a_diverging_learning_rate_stops_training_with_a_message(presets, tmp_path, monkeypatch):
+    out = tmp_path / "run"
+    seen = _record_checkpoints(monkeypatch, out)
+    with pytest.raises(SystemExit, match="pursuer loss is not finite"):
+        train_cli(write_preset(presets), out, "--set", "dqn.lr=1e30")
+    _check_kept(out, seen)
+
+
+def test_a_nan_loss_before_the_first_checkpoint_says_so(presets, tmp_path, monkeypatch):
+    monkeypatch.setattr(
+        SideLearner, "update", lambda self, active, uniforms: torch.full((2,), float("nan"))
+    )
+    with pytest.raises(SystemExit, match="not finite .*before the first checkpoint"):
+        train_cli(write_preset(presets), tmp_path / "run")
+    assert not (tmp_path / "run" / "checkpoint.pt").exists()
