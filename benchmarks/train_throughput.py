@@ -158,6 +158,10 @@ def contention_warning(machine: dict[str, Any]) -> str | None:
     return None
 
 
+THREADS = 1
+"""torch CPU threads for every Trainer (RunConfig.torch_threads); --threads sets it."""
+
+
 def build_trainer(seeds: Sequence[int], phase: str, device: str):
     """A Trainer of the paper's default game, both sides CRS-DQN, in `phase` for good."""
     from crs_mujoco.dqn import DQNConfig
@@ -168,7 +172,7 @@ def build_trainer(seeds: Sequence[int], phase: str, device: str):
     else:  # train_episodes=0: the first advance() goes straight to the test phase
         episodes = {"train_episodes": 0, "test_episodes": HORIZON}
     dqn = DQNConfig(learning_starts=LEARNING_STARTS, batch_size=BATCH_SIZE)
-    run = RunConfig(dqn=dqn, seeds=tuple(seeds), device=device, **episodes)
+    run = RunConfig(dqn=dqn, seeds=tuple(seeds), device=device, torch_threads=THREADS, **episodes)
     return Trainer(run)
 
 
@@ -506,8 +510,10 @@ def report(data: dict[str, Any]) -> str:
         f"{p['L_test_upper']:.1f}, leans long): {p['minutes_measured_upper']:.1f} min batched",
         f"  worst case (every episode max_steps = {p['max_steps']}): {p['minutes_worst']:.1f} min "
         f"batched; {p['minutes_sequential_worst']:.1f} min one at a time",
-        "  assumptions: the 220 runs share one Trainer (one EnvConfig; configurations that "
-        "differ in the game are separate Trainers); the per-lockstep cost is the same all "
+        "  assumptions: the 220 runs are timed as seeds of one EnvConfig; the sweep's cells "
+        "differ in rc / rd / tau / R0 / scenario / boundary, which one Trainer batches at the "
+        "same cost per lockstep (team sizes differ too, so the grid splits into a few Trainers "
+        "by shape); the per-lockstep cost is the same all "
         "through training (ε changes the moves, not the work: the Q forward pass runs every "
         "step); L_train is of early, near-random (ε ~ 1) episodes, L_test of untrained greedy "
         "policies, and both change as the policies learn, hence the worst case; lengths of "
@@ -563,7 +569,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         help=f"seconds per repeat per benchmark (default {FULL_REPEAT_S}, quick {QUICK_REPEAT_S})",
     )
     p.add_argument(
-        "--threads", type=int, default=None, help="torch.set_num_threads (default: torch's own)"
+        "--threads", type=int, default=None, help="torch CPU threads (default: RunConfig's, 1)"
     )
     p.add_argument(
         "--device", choices=("auto", "cpu", "cuda"), default="auto", help="RunConfig.device"
@@ -580,8 +586,10 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     _set_gl()
     import torch
 
+    global THREADS
     if args.threads is not None:
-        torch.set_num_threads(args.threads)
+        THREADS = args.threads
+    torch.set_num_threads(THREADS)
     quick = args.quick
     repeats = args.repeats or (QUICK_REPEATS if quick else FULL_REPEATS)
     repeat_s = args.repeat_seconds or (QUICK_REPEAT_S if quick else FULL_REPEAT_S)
