@@ -531,6 +531,8 @@ class Trainer:
         }
 
     def load_state_dict(self, state: dict) -> None:
+        if "runs" not in state:
+            raise ValueError("checkpoint was written by an older crs-mujoco and cannot be resumed")
         saved = [RunConfig.from_dict(d) for d in state["runs"]]
         if saved != self.cells:
             raise ValueError("checkpoint was written by a different run configuration")
