@@ -31,6 +31,9 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from bench_common import fmt_rate, git_state, set_gl, verdict  # noqa: E402
+
 BATCHED_SIZES = (1, 64, 1024)
 """num_envs of the BatchedPursuit benchmarks."""
 FULL_STEPS = {
@@ -71,10 +74,6 @@ the rest (obs_range=7, n_catch=2, surround=True, ...) are SISL's defaults."""
 
 
 # -- helpers --------------------------------------------------------------------------
-def _set_gl() -> None:
-    os.environ.setdefault("MUJOCO_GL", "egl")
-
-
 def proc_status_mb() -> dict[str, float]:
     """VmRSS and VmHWM of this process in MB (MiB), from /proc/self/status."""
     out: dict[str, float] = {}
@@ -121,31 +120,6 @@ def machine_info() -> dict[str, Any]:
         pass
     info["git"] = git_state()
     return info
-
-
-def git_state() -> str | None:
-    """The commit of the checkout, with '+dirty' when crs_mujoco/ has uncommitted changes."""
-    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    try:
-        head = subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"],
-            cwd=root,
-            capture_output=True,
-            text=True,
-            timeout=10,
-        )
-        dirty = subprocess.run(
-            ["git", "status", "--porcelain", "--", "crs_mujoco"],
-            cwd=root,
-            capture_output=True,
-            text=True,
-            timeout=10,
-        )
-    except (OSError, subprocess.TimeoutExpired):
-        return None
-    if head.returncode != 0:
-        return None
-    return head.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")
 
 
 @dataclass
@@ -261,7 +235,7 @@ def make_sisl(steps: int, warmup_steps: int, seed: int) -> Bench:
 # -- memory ---------------------------------------------------------------------------
 def memory_probe() -> dict[str, Any]:
     """Run in a fresh process: build 1024 envs (tau=10), reset, 200 steps; RSS figures in MB."""
-    _set_gl()
+    set_gl()
     out: dict[str, Any] = {"start": proc_status_mb()}
     import numpy as np
 
@@ -306,14 +280,6 @@ def run_memory_probe() -> dict[str, Any]:
 
 
 # -- report ---------------------------------------------------------------------------
-def _fmt_rate(x: float | None) -> str:
-    return "n/a" if x is None else f"{x:,.0f}"
-
-
-def _verdict(ok: bool | None) -> str:
-    return "SKIP" if ok is None else ("PASS" if ok else "FAIL")
-
-
 def evaluate(results: dict[str, Any], memory: dict[str, Any]) -> list[dict[str, Any]]:
     """The targets, each with its measured value and PASS / FAIL / SKIP."""
     med = {k: v["median_env_steps_per_s"] for k, v in results.items()}
@@ -325,19 +291,19 @@ def evaluate(results: dict[str, Any], memory: dict[str, Any]) -> list[dict[str, 
     targets.append(
         {
             "target": f"BatchedPursuit at 1024 envs >= {TARGET_BATCHED_1024:,.0f} env-steps/s (about 100x SISL)",
-            "measured": f"{_fmt_rate(b1024)} env-steps/s{ratio}",
-            "result": _verdict(None if b1024 is None else b1024 >= TARGET_BATCHED_1024),
+            "measured": f"{fmt_rate(b1024)} env-steps/s{ratio}",
+            "result": verdict(None if b1024 is None else b1024 >= TARGET_BATCHED_1024),
         }
     )
     targets.append(
         {
             "target": "PursuitEnv no slower than SISL",
             "measured": (
-                f"{_fmt_rate(penv)} vs {_fmt_rate(sisl)} env-steps/s ({penv / sisl:.2f}x)"
+                f"{fmt_rate(penv)} vs {fmt_rate(sisl)} env-steps/s ({penv / sisl:.2f}x)"
                 if sisl and penv
                 else "SISL not measured"
             ),
-            "result": _verdict(None if not (sisl and penv) else penv >= sisl),
+            "result": verdict(None if not (sisl and penv) else penv >= sisl),
         }
     )
     rss = memory.get("after_steps", {}).get("VmRSS")
@@ -346,14 +312,14 @@ def evaluate(results: dict[str, Any], memory: dict[str, Any]) -> list[dict[str, 
         {
             "target": f"RSS <= {TARGET_MEMORY_MB:.0f} MB for 1024 envs, tau=10 (VmRSS after reset + 200 steps)",
             "measured": "n/a" if rss is None else f"{rss:.0f} MB",
-            "result": _verdict(None if rss is None else rss <= TARGET_MEMORY_MB),
+            "result": verdict(None if rss is None else rss <= TARGET_MEMORY_MB),
         }
     )
     targets.append(
         {
             "target": f"(info) peak RSS <= {TARGET_MEMORY_MB:.0f} MB (VmHWM, includes the model compile)",
             "measured": "n/a" if hwm is None else f"{hwm:.0f} MB",
-            "result": _verdict(None if hwm is None else hwm <= TARGET_MEMORY_MB),
+            "result": verdict(None if hwm is None else hwm <= TARGET_MEMORY_MB),
         }
     )
     return targets
@@ -386,7 +352,7 @@ def report(report_data: dict[str, Any]) -> str:
         build = "" if r["build_s"] is None else f"{r['build_s']:.2f}"
         lines.append(
             f"| {r['name']} | {r['num_envs']} | {r['steps']} x {r['repeats']} | {build} | "
-            f"{_fmt_rate(med)} | {_fmt_rate(min(rates))} - {_fmt_rate(max(rates))} | {ratio} |"
+            f"{fmt_rate(med)} | {fmt_rate(min(rates))} - {fmt_rate(max(rates))} | {ratio} |"
         )
     if report_data.get("sisl_skipped"):
         lines += ["", f"SISL peer SKIPPED: {report_data['sisl_skipped']}"]
@@ -453,7 +419,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
 def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     """Run the benchmarks, print the report and return the figures as a dict."""
     args = parse_args(argv)
-    _set_gl()
+    set_gl()
     if args.memory_probe:
         result = memory_probe()
         print(json.dumps(result), flush=True)

@@ -34,11 +34,14 @@ import math
 import os
 import platform
 import statistics
-import subprocess
+import sys
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from bench_common import fmt_rate, git_state, set_gl, verdict  # noqa: E402
 
 SIZES = (1, 16, 64, 220)
 """K, the runs batched in one Trainer."""
@@ -80,35 +83,6 @@ HORIZON = 10**6
 
 
 # -- helpers --------------------------------------------------------------------------
-def _set_gl() -> None:
-    os.environ.setdefault("MUJOCO_GL", "egl")
-
-
-def git_state() -> str | None:
-    """The commit of the checkout, with '+dirty' when crs_mujoco/ has uncommitted changes."""
-    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    try:
-        head = subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"],
-            cwd=root,
-            capture_output=True,
-            text=True,
-            timeout=10,
-        )
-        dirty = subprocess.run(
-            ["git", "status", "--porcelain", "--", "crs_mujoco"],
-            cwd=root,
-            capture_output=True,
-            text=True,
-            timeout=10,
-        )
-    except (OSError, subprocess.TimeoutExpired):
-        return None
-    if head.returncode != 0:
-        return None
-    return head.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")
-
-
 def machine_info(device: str) -> dict[str, Any]:
     import mujoco
     import numpy as np
@@ -393,14 +367,6 @@ def speedups(results: dict[str, Any]) -> dict[str, dict[str, float]]:
 
 
 # -- report ---------------------------------------------------------------------------
-def _fmt_rate(x: float | None) -> str:
-    return "n/a" if x is None else f"{x:,.0f}"
-
-
-def _verdict(ok: bool | None) -> str:
-    return "SKIP" if ok is None else ("PASS" if ok else "FAIL")
-
-
 def evaluate(data: dict[str, Any]) -> list[dict[str, Any]]:
     sp = data["speedups"].get(f"train_{SWEEP_K}")
     proj = data["projection"]
@@ -410,20 +376,20 @@ def evaluate(data: dict[str, Any]) -> list[dict[str, Any]]:
             "measured": "n/a"
             if sp is None
             else f"{sp['median_ratio']:.1f}x (per repeat {sp['paired_min']:.1f} - {sp['paired_max']:.1f}x)",
-            "result": _verdict(None if sp is None else sp["median_ratio"] >= TARGET_SPEEDUP),
+            "result": verdict(None if sp is None else sp["median_ratio"] >= TARGET_SPEEDUP),
         },
         {
             "target": f"projected sweep (measured episode lengths) < {TARGET_SWEEP_MINUTES:.0f} min",
             "measured": f"{proj['minutes_measured']:.1f} min "
             f"(L_train {proj['L_train']:.1f}, L_test {proj['L_test']:.1f}); "
             f"{proj['minutes_measured_upper']:.1f} min with env steps / ended episode",
-            "result": _verdict(proj["minutes_measured"] < TARGET_SWEEP_MINUTES),
+            "result": verdict(proj["minutes_measured"] < TARGET_SWEEP_MINUTES),
         },
         {
             "target": f"(info) projected sweep, worst case (every episode max_steps = {proj['max_steps']}) "
             f"< {TARGET_SWEEP_MINUTES:.0f} min",
             "measured": f"{proj['minutes_worst']:.1f} min",
-            "result": _verdict(proj["minutes_worst"] < TARGET_SWEEP_MINUTES),
+            "result": verdict(proj["minutes_worst"] < TARGET_SWEEP_MINUTES),
         },
     ]
 
@@ -465,8 +431,8 @@ def report(data: dict[str, Any]) -> str:
         upd = f"{min(fr):.2f}" if fr and min(fr) == max(fr) else f"{min(fr):.2f} - {max(fr):.2f}"
         lines.append(
             f"| {r['name']} | {r['phase']} | {runs} | {steps} x {r['repeats']} | "
-            f"{r['build_s']:.2f} | {r['warmup_locksteps']} | {_fmt_rate(r['median_env_steps_per_s'])} | "
-            f"{_fmt_rate(min(rates))} - {_fmt_rate(max(rates))} | "
+            f"{r['build_s']:.2f} | {r['warmup_locksteps']} | {fmt_rate(r['median_env_steps_per_s'])} | "
+            f"{fmt_rate(min(rates))} - {fmt_rate(max(rates))} | "
             f"{r['median_locksteps_per_s']:,.1f} | {ratio} | {upd} |"
         )
     lines += [
@@ -499,8 +465,8 @@ def report(data: dict[str, Any]) -> str:
         "",
         f"projection of the paper's sweep: {p['configs']} configurations x "
         f"({p['train_episodes']} training + {p['test_episodes']} test episodes), at the K = "
-        f"{p['K']} rates (training {_fmt_rate(p['rate_train'])}, test "
-        f"{_fmt_rate(p['rate_test'])} env-steps/s):",
+        f"{p['K']} rates (training {fmt_rate(p['rate_train'])}, test "
+        f"{fmt_rate(p['rate_test'])} env-steps/s):",
         f"  minutes = {p['configs']} x ({p['train_episodes']} x L_train / rate_train + "
         f"{p['test_episodes']} x L_test / rate_test) / 60",
         f"  measured lengths (L_train {p['L_train']:.1f}, L_test {p['L_test']:.1f}): "
@@ -583,7 +549,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
 def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     """Run the benchmarks, print the report and return the figures as a dict."""
     args = parse_args(argv)
-    _set_gl()
+    set_gl()
     import torch
 
     global THREADS
