@@ -234,24 +234,21 @@ class MemberAdam:
         t = self.step_count.clamp(min=1)
         c1 = 1 - self.b1**t
         c2 = 1 - self.b2**t
-        every = bool(active.all())
+        idle = ~active
+        some_idle = bool(idle.any())
         for p, m, v in zip(self.params, self.m, self.v):
             shape = (-1,) + (1,) * (p.dim() - 1)
             g = p.grad if p.grad is not None else torch.zeros_like(p)
-            # The same arithmetic whether or not every member steps, so that a member's
-            # numbers do not depend on which other members step with it.
-            m_new = self.b1 * m + (1 - self.b1) * g
-            v_new = self.b2 * v + (1 - self.b2) * g * g
-            if not every:
-                on = active.view(shape)
-                m_new = torch.where(on, m_new, m)
-                v_new = torch.where(on, v_new, v)
-            m.copy_(m_new)
-            v.copy_(v_new)
-            delta = self.lr * (m / c1.view(shape)) / ((v / c2.view(shape)).sqrt() + self.eps)
-            if not every:
-                delta = torch.where(active.view(shape), delta, 0.0)
-            p.sub_(delta)
+            # Every member takes the same in-place arithmetic; idle members are then put
+            # back, so a member's numbers never depend on which others step with it.
+            if some_idle:
+                kept = (p[idle].clone(), m[idle].clone(), v[idle].clone())
+            m.mul_(self.b1).add_(g, alpha=1 - self.b1)
+            v.mul_(self.b2).addcmul_(g, g, value=1 - self.b2)
+            denom = (v / c2.view(shape)).sqrt_().add_(self.eps)
+            p.addcdiv_(m / c1.view(shape), denom, value=-self.lr)
+            if some_idle:
+                p[idle], m[idle], v[idle] = kept
 
     def state_dict(self) -> dict:
         return {"step_count": self.step_count, "m": self.m, "v": self.v}
