@@ -500,3 +500,32 @@ def test_a_nan_loss_before_the_first_checkpoint_says_so(presets, tmp_path, monke
     with pytest.raises(SystemExit, match="not finite .*before the first checkpoint"):
         train_cli(write_preset(presets), tmp_path / "run")
     assert not (tmp_path / "run" / "checkpoint.pt").exists()
+
+
+def test_the_train_script_is_importable_and_returns_the_run_folder(tmp_path):
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parent.parent / "train" / "train.py"
+    spec = importlib.util.spec_from_file_location("train_script", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)  # importing runs nothing
+    out = module.main(
+        [
+            "--preset",
+            "smoke",
+            "--episodes",
+            "2",
+            "--test-episodes",
+            "1",
+            "--set",
+            "env.arena_size=[20, 20]",
+            "--set",
+            "dqn.learning_starts=10",
+            "--quiet",
+            "--out",
+            str(tmp_path / "run"),
+        ]
+    )
+    assert out == tmp_path / "run"
+    assert (out / "summary.json").is_file() and (out / "policy.pt").is_file()
