@@ -196,15 +196,26 @@ class ReplayBuffer:
         rows = np.minimum(
             (uniforms * self.size[:, None]).astype(np.int64), np.maximum(self.size - 1, 0)[:, None]
         )
-        r = torch.as_tensor(rows, device=self.device)
-        m = torch.arange(len(rows), device=self.device)[:, None]
+        M, batch = rows.shape
+        # one flat index per row: index_select on (M * capacity, ...) views beats 2-D indexing
+        flat = torch.as_tensor(
+            (np.arange(M)[:, None] * self.capacity + rows).reshape(-1), device=self.device
+        )
+
+        def take(t: torch.Tensor) -> torch.Tensor:
+            return (
+                t.view(M * self.capacity, *t.shape[2:])
+                .index_select(0, flat)
+                .view(M, batch, *t.shape[2:])
+            )
+
         return (
-            self.obs[m, r],
-            self.action[m, r],
-            self.reward[m, r],
-            self.next_obs[m, r],
-            self.next_allowed[m, r],
-            self.terminal[m, r],
+            take(self.obs),
+            take(self.action),
+            take(self.reward),
+            take(self.next_obs),
+            take(self.next_allowed),
+            take(self.terminal),
         )
 
 
