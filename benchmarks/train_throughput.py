@@ -132,8 +132,8 @@ def contention_warning(machine: dict[str, Any]) -> str | None:
     return None
 
 
-THREADS = 1
-"""torch CPU threads for every Trainer (RunConfig.torch_threads); --threads sets it."""
+THREADS = 0
+"""torch CPU threads for every Trainer (RunConfig.torch_threads, 0 = auto); --threads sets it."""
 
 
 def build_trainer(seeds: Sequence[int], phase: str, device: str):
@@ -403,7 +403,9 @@ def report(data: dict[str, Any]) -> str:
         f"load average at start {', '.join(f'{x:.2f}' for x in m['loadavg_start'] or [])}, "
         f"at end {', '.join(f'{x:.2f}' for x in m.get('loadavg_end') or [])}",
         f"python {m['python']}, numpy {m['numpy']}, mujoco {m['mujoco']}, torch {m['torch']} "
-        f"(num_threads {m['torch_num_threads']}, interop {m['torch_num_interop_threads']}), "
+        f"(trainers' torch_threads={THREADS}"
+        f"{' = auto: 1 thread below 64 runs, every core from 64' if not THREADS else ''}; "
+        f"interop {m['torch_num_interop_threads']}), "
         f"device {m['device']}{' (' + m['device_name'] + ')' if m['device_name'] else ''}, "
         f"MUJOCO_GL={m['MUJOCO_GL']}; crs_mujoco at {m['git']}",
         f"mode: {'quick' if data['quick'] else 'full'}; median of {data['repeats']} interleaved "
@@ -535,7 +537,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         help=f"seconds per repeat per benchmark (default {FULL_REPEAT_S}, quick {QUICK_REPEAT_S})",
     )
     p.add_argument(
-        "--threads", type=int, default=None, help="torch CPU threads (default: RunConfig's, 1)"
+        "--threads", type=int, default=None, help="torch CPU threads (default: RunConfig's auto, 0)"
     )
     p.add_argument(
         "--device", choices=("auto", "cpu", "cuda"), default="auto", help="RunConfig.device"
@@ -555,7 +557,8 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     global THREADS
     if args.threads is not None:
         THREADS = args.threads
-    torch.set_num_threads(THREADS)
+    if THREADS:
+        torch.set_num_threads(THREADS)
     quick = args.quick
     repeats = args.repeats or (QUICK_REPEATS if quick else FULL_REPEATS)
     repeat_s = args.repeat_seconds or (QUICK_REPEAT_S if quick else FULL_REPEAT_S)

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -46,6 +47,18 @@ LEARNED = ("crs-dqn", "dqn")
 SIDES = ("pursuer", "evader")
 TEST_SEED_OFFSET = 1_000_003
 """Test episodes of seed s are episodes 0.. of the env seed s + TEST_SEED_OFFSET."""
+
+
+AUTO_THREADS_MIN_RUNS = 64
+"""With torch_threads=0, batches of at least this many runs use every core (measured on
+2 cores: K=220 trains 24% faster on 2 threads, a single run 18% slower)."""
+
+
+def auto_threads(requested: int, runs: int) -> int:
+    """torch CPU threads for a trainer of `runs` runs (`requested` 0 means auto)."""
+    if requested:
+        return requested
+    return (os.cpu_count() or 1) if runs >= AUTO_THREADS_MIN_RUNS else 1
 
 
 def test_seed(seed: int) -> int:
@@ -77,8 +90,9 @@ class RunConfig:
     """'auto' (CUDA when torch sees it, else CPU), 'cpu' or 'cuda'."""
     checkpoint_every: int = 100
     """Training episodes (of the slowest run) between checkpoints."""
-    torch_threads: int = 1
-    """CPU threads for torch (1 was fastest for these small batched matmuls on 2 cores)."""
+    torch_threads: int = 0
+    """CPU threads for torch; 0 = auto: 1 below AUTO_THREADS_MIN_RUNS runs (small matmuls
+    are fastest on one thread), all cores from there on."""
 
     def __post_init__(self) -> None:
         for name in ("seeds", "frozen"):
@@ -98,7 +112,7 @@ class RunConfig:
             ("train_episodes", 0),
             ("test_episodes", 0),
             ("checkpoint_every", 1),
-            ("torch_threads", 1),
+            ("torch_threads", 0),
         ):
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool) or value < least:
@@ -351,7 +365,7 @@ class Trainer:
         self.games = [self.cells[c].game for c, _ in self.members]
         self.device = run.torch_device()
         if self.device.type == "cpu":
-            torch.set_num_threads(run.torch_threads)
+            torch.set_num_threads(auto_threads(run.torch_threads, len(self.members)))
         seeds = [s for _, s in self.members]
         streams = [_run_streams(s) for s in seeds]
         self.rngs = [rng for rng, _ in streams]
