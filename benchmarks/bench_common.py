@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+import cProfile
+import io
 import os
+import pstats
 import subprocess
+from collections.abc import Callable
 
 
 def set_gl() -> None:
@@ -42,3 +46,16 @@ def fmt_rate(x: float | None) -> str:
 
 def verdict(ok: bool | None) -> str:
     return "SKIP" if ok is None else ("PASS" if ok else "FAIL")
+
+
+def profile_top(work: Callable[[], object], top: int = 10) -> str:
+    """cProfile of `work()`: the `top` entries by own time, from the column header on."""
+    prof = cProfile.Profile()
+    prof.enable()
+    work()
+    prof.disable()
+    buf = io.StringIO()
+    pstats.Stats(prof, stream=buf).strip_dirs().sort_stats("tottime").print_stats(top)
+    text = buf.getvalue()
+    start = text.find("   ncalls")
+    return text[start:] if start >= 0 else text

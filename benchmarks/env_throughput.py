@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from bench_common import fmt_rate, git_state, set_gl, verdict  # noqa: E402
+from bench_common import fmt_rate, git_state, profile_top, set_gl, verdict  # noqa: E402
 
 BATCHED_SIZES = (1, 64, 1024)
 """num_envs of the BatchedPursuit benchmarks."""
@@ -384,21 +384,10 @@ def report(report_data: dict[str, Any]) -> str:
 
 def profile_batched(steps: int, seed: int) -> str:
     """cProfile of `steps` BatchedPursuit(EnvConfig(), 1024) steps; top 10 by own time."""
-    import cProfile
-    import io
-    import pstats
 
     bench = make_batched(1024, steps, warmup_steps=WARMUP_MIN_STEPS, seed=seed)
     bench.warmup()
-    prof = cProfile.Profile()
-    prof.enable()
-    bench.run()
-    prof.disable()
-    buf = io.StringIO()
-    pstats.Stats(prof, stream=buf).strip_dirs().sort_stats("tottime").print_stats(10)
-    text = buf.getvalue()
-    start = text.find("   ncalls")
-    return text[start:] if start >= 0 else text
+    return profile_top(lambda: bench.run())
 
 
 # -- entry point ----------------------------------------------------------------------

@@ -41,7 +41,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from bench_common import fmt_rate, git_state, set_gl, verdict  # noqa: E402
+from bench_common import fmt_rate, git_state, profile_top, set_gl, verdict  # noqa: E402
 
 SIZES = (1, 16, 64, 220)
 """K, the runs batched in one Trainer."""
@@ -509,19 +509,8 @@ def report(data: dict[str, Any]) -> str:
 
 def profile_lockstep(bench: Bench, locksteps: int) -> str:
     """cProfile of `locksteps` more locksteps of a warmed-up bench; top 10 by own time."""
-    import cProfile
-    import io
-    import pstats
 
-    prof = cProfile.Profile()
-    prof.enable()
-    bench._advance(locksteps)
-    prof.disable()
-    buf = io.StringIO()
-    pstats.Stats(prof, stream=buf).strip_dirs().sort_stats("tottime").print_stats(10)
-    text = buf.getvalue()
-    start = text.find("   ncalls")
-    return text[start:] if start >= 0 else text
+    return profile_top(lambda: bench._advance(locksteps))
 
 
 # -- entry point ----------------------------------------------------------------------
