@@ -5,9 +5,11 @@ from __future__ import annotations
 import cProfile
 import io
 import os
+import platform
 import pstats
 import subprocess
 from collections.abc import Callable
+from typing import Any
 
 
 def set_gl() -> None:
@@ -59,3 +61,31 @@ def profile_top(work: Callable[[], object], top: int = 10) -> str:
     text = buf.getvalue()
     start = text.find("   ncalls")
     return text[start:] if start >= 0 else text
+
+
+def base_machine_info() -> dict[str, Any]:
+    """CPUs, platform, python / numpy / mujoco versions, load, MUJOCO_GL and the commit."""
+    import mujoco
+    import numpy as np
+
+    info: dict[str, Any] = {
+        "cpu_count": os.cpu_count(),
+        "cpus_usable": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None,
+        "cpu_model": None,
+        "platform": platform.platform(),
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "mujoco": mujoco.__version__,
+        "loadavg_start": list(os.getloadavg()) if hasattr(os, "getloadavg") else None,
+        "MUJOCO_GL": os.environ.get("MUJOCO_GL"),
+    }
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    info["cpu_model"] = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    info["git"] = git_state()
+    return info

@@ -22,7 +22,6 @@ Run:  MUJOCO_GL=egl .venv/bin/python benchmarks/env_throughput.py [--quick] [--j
 import argparse
 import json
 import os
-import platform
 import statistics
 import subprocess
 import sys
@@ -32,7 +31,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from bench_common import fmt_rate, git_state, profile_top, set_gl, verdict  # noqa: E402
+from bench_common import base_machine_info, fmt_rate, profile_top, set_gl, verdict  # noqa: E402
 
 BATCHED_SIZES = (1, 64, 1024)
 """num_envs of the BatchedPursuit benchmarks."""
@@ -89,36 +88,14 @@ def proc_status_mb() -> dict[str, float]:
 
 
 def machine_info() -> dict[str, Any]:
-    import mujoco
-    import numpy as np
-
-    info: dict[str, Any] = {
-        "cpu_count": os.cpu_count(),
-        "cpus_usable": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None,
-        "cpu_model": None,
-        "platform": platform.platform(),
-        "python": platform.python_version(),
-        "numpy": np.__version__,
-        "mujoco": mujoco.__version__,
-        "pettingzoo": None,
-        "loadavg_start": list(os.getloadavg()) if hasattr(os, "getloadavg") else None,
-        "MUJOCO_GL": os.environ.get("MUJOCO_GL"),
-    }
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    info["cpu_model"] = line.split(":", 1)[1].strip()
-                    break
-    except OSError:
-        pass
+    info = base_machine_info()
+    info["pettingzoo"] = None
     try:
         import pettingzoo
 
         info["pettingzoo"] = pettingzoo.__version__
     except ImportError:
         pass
-    info["git"] = git_state()
     return info
 
 

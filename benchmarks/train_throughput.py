@@ -32,7 +32,6 @@ import argparse
 import json
 import math
 import os
-import platform
 import statistics
 import sys
 import time
@@ -41,7 +40,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from bench_common import fmt_rate, git_state, profile_top, set_gl, verdict  # noqa: E402
+from bench_common import base_machine_info, fmt_rate, profile_top, set_gl, verdict  # noqa: E402
 
 SIZES = (1, 16, 64, 220)
 """K, the runs batched in one Trainer."""
@@ -84,36 +83,17 @@ HORIZON = 10**6
 
 # -- helpers --------------------------------------------------------------------------
 def machine_info(device: str) -> dict[str, Any]:
-    import mujoco
-    import numpy as np
     import torch
 
-    info: dict[str, Any] = {
-        "cpu_count": os.cpu_count(),
-        "cpus_usable": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None,
-        "cpu_model": None,
-        "platform": platform.platform(),
-        "python": platform.python_version(),
-        "numpy": np.__version__,
-        "mujoco": mujoco.__version__,
-        "torch": torch.__version__,
-        "torch_num_threads": torch.get_num_threads(),
-        "torch_num_interop_threads": torch.get_num_interop_threads(),
-        "torch_cuda_available": torch.cuda.is_available(),
-        "device": device,
-        "device_name": torch.cuda.get_device_name(0) if device == "cuda" else None,
-        "loadavg_start": list(os.getloadavg()) if hasattr(os, "getloadavg") else None,
-        "MUJOCO_GL": os.environ.get("MUJOCO_GL"),
-    }
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    info["cpu_model"] = line.split(":", 1)[1].strip()
-                    break
-    except OSError:
-        pass
-    info["git"] = git_state()
+    info = base_machine_info()
+    info.update(
+        torch=torch.__version__,
+        torch_num_threads=torch.get_num_threads(),
+        torch_num_interop_threads=torch.get_num_interop_threads(),
+        torch_cuda_available=torch.cuda.is_available(),
+        device=device,
+        device_name=torch.cuda.get_device_name(0) if device == "cuda" else None,
+    )
     return info
 
 

@@ -18,6 +18,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from crs_mujoco.rules import Rules
+
 FRESH = 0
 DELAYED = 1
 MISSING = 2
@@ -44,11 +46,6 @@ def distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.sqrt((diff * diff).sum(-1))
 
 
-def _per_env(value):
-    """A scalar as it is; (B,) per-env values shaped to broadcast against (B, NP, NE)."""
-    return value if np.ndim(value) == 0 else np.reshape(value, (-1, 1, 1))
-
-
 def ring_index(t: np.ndarray, history_len: int) -> np.ndarray:
     """Slot of time t in the evader-position ring buffer (of length H > tau)."""
     return t % history_len
@@ -73,8 +70,8 @@ def perceive(
     """
     p = pursuer_pos[:, :, None, :]
     true_d = distance(p, evader_pos[:, None, :, :])
-    fresh = true_d <= _per_env(rc)
-    delayed = ~fresh & (true_d <= _per_env(rd)) & (t >= tau)[:, None, None]
+    fresh = true_d <= Rules.col(rc, 3)
+    delayed = ~fresh & (true_d <= Rules.col(rd, 3)) & (t >= tau)[:, None, None]
     in_play = evader_in_play[:, None, :]
     fresh &= in_play
     delayed &= in_play
