@@ -134,7 +134,7 @@ class EnsembleMLP(torch.nn.Module):
         for i, (w, b) in enumerate(zip(self.weights, self.biases)):
             x = torch.baddbmm(b, x, w)
             if i < last:
-                x = torch.relu(x)
+                x = x.relu_()  # in place: baddbmm's backward does not need its output
         return x
 
 
@@ -222,9 +222,12 @@ class ReplayBuffer:
 class MemberAdam:
     """Adam over ensemble parameters, stepping only the members marked active.
 
-    Same formula as `torch.optim.Adam` (no weight decay, no amsgrad), with one step
-    count per member, so a member that sits out a step is left exactly as it was,
-    as it would be had it been trained alone.
+    `torch.optim.Adam`'s update (no weight decay, no amsgrad), computed by torch's fused
+    Adam kernel (one pass over the weights instead of a chain of elementwise ops), with
+    one step count per member, so a member that sits out a step is left exactly as it
+    was, as it would be had it been trained alone. The kernel takes one step count per
+    tensor, so members are stepped in groups of equal count (in lockstep training every
+    active member has the same count: one group).
     """
 
     def __init__(
@@ -241,25 +244,41 @@ class MemberAdam:
     @torch.no_grad()
     def step(self, active: torch.Tensor) -> None:
         """active: (M,) bool."""
+        active = active.to(self.step_count.device)
         self.step_count += active.float()
-        t = self.step_count.clamp(min=1)
-        c1 = 1 - self.b1**t
-        c2 = 1 - self.b2**t
-        idle = ~active
-        some_idle = bool(idle.any())
-        for p, m, v in zip(self.params, self.m, self.v):
-            shape = (-1,) + (1,) * (p.dim() - 1)
-            g = p.grad if p.grad is not None else torch.zeros_like(p)
-            # Every member takes the same in-place arithmetic; idle members are then put
-            # back, so a member's numbers never depend on which others step with it.
-            if some_idle:
-                kept = (p[idle].clone(), m[idle].clone(), v[idle].clone())
-            m.mul_(self.b1).add_(g, alpha=1 - self.b1)
-            v.mul_(self.b2).addcmul_(g, g, value=1 - self.b2)
-            denom = (v / c2.view(shape)).sqrt_().add_(self.eps)
-            p.addcdiv_(m / c1.view(shape), denom, value=-self.lr)
-            if some_idle:
-                p[idle], m[idle], v[idle] = kept
+        grads = [p.grad if p.grad is not None else torch.zeros_like(p) for p in self.params]
+        for count in torch.unique(self.step_count[active]).tolist():
+            group = active & (self.step_count == count)
+            self._fused_step(grads, group, count)
+
+    def _fused_step(self, grads: list[torch.Tensor], group: torch.Tensor, count: float) -> None:
+        # The kernel steps every member; the others are put back, so a member's numbers
+        # never depend on which others step with it.
+        others = ~group
+        some_others = bool(others.any())
+        if some_others:
+            kept = [(t[others].clone()) for t in (*self.params, *self.m, *self.v)]
+        steps = [torch.tensor(float(count), device=p.device) for p in self.params]
+        torch._fused_adam_(
+            self.params,
+            grads,
+            self.m,
+            self.v,
+            [],
+            steps,
+            amsgrad=False,
+            lr=self.lr,
+            beta1=self.b1,
+            beta2=self.b2,
+            weight_decay=0.0,
+            eps=self.eps,
+            maximize=False,
+            grad_scale=None,
+            found_inf=None,
+        )
+        if some_others:
+            for t, k in zip((*self.params, *self.m, *self.v), kept):
+                t[others] = k
 
     def state_dict(self) -> dict:
         return {"step_count": self.step_count, "m": self.m, "v": self.v}
