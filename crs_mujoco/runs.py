@@ -182,8 +182,12 @@ def evaluate(
     out: Path | None,
     provenance: dict,
     progress: bool = True,
+    recorder=None,
 ) -> tuple[dict, Path]:
-    """Test a saved run's networks (or fixed policies on its config) on its test seeds."""
+    """Test a saved run's networks (or fixed policies on its config) on its test seeds.
+
+    `recorder` (a `trace.EpisodeRecorder`) records the episodes it selects.
+    """
     run_dir = Path(run_dir)
     cfg_path = run_dir / "config.json"
     if not cfg_path.is_file():
@@ -225,6 +229,7 @@ def evaluate(
             learner.online.load_state_dict(networks[side])
         except RuntimeError as err:
             raise ValueError(f"{run_dir}'s {side} network does not fit its config: {err}") from None
+    trainer.recorder = recorder
     _drive(trainer, None, progress, every=10**9)
     summary = trainer.summary("test")
     out = Path(out) if out is not None else run_dir / f"eval-{p}-vs-{e}"

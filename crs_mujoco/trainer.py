@@ -383,6 +383,9 @@ class Trainer:
         self.env_steps = np.zeros(self.K, dtype=np.int64)
         self.p_return = np.zeros((self.K, run.game.n_pursuers))
         self.e_return = np.zeros((self.K, run.game.n_evaders))
+        self.recorder = None
+        """An optional `trace.EpisodeRecorder`: sees every reset and step (its `select`
+        gets (run index, episode index within the phase); `phase` says which phase)."""
 
     # -- phases -------------------------------------------------------------------------
     def _start_phase(self, phase: str) -> None:
@@ -393,6 +396,8 @@ class Trainer:
         if self.env is None:
             self.env = BatchedPursuit(self.games, self.K)
         self.env.reset(seed=seeds)
+        if self.recorder is not None:
+            self.recorder.start(self.env)
         self.done_count[:] = 0
         self.p_return[:] = 0.0
         self.e_return[:] = 0.0
@@ -437,6 +442,8 @@ class Trainer:
             actions[name] = side.act(obs, eps, self.rngs, active)
         # step
         result = env.step(actions["pursuer"], actions["evader"])
+        if self.recorder is not None:
+            self.recorder.record(env, obs, actions["pursuer"], actions["evader"], result)
         # store and learn
         if training:
             self.env_steps += active
