@@ -5,6 +5,8 @@
 - `crs-mujoco eval --run DIR`: test a trained run, or fixed policies on its config.
 - `crs-mujoco rollout`: play fixed policies (the greedy rule or uniform random) of both
   sides on a config and print the SPEC metrics.
+- `crs-mujoco sweep PRESET... [--seeds S] [--setting literal|walled|both] [--quick]
+  [--backend local|ray] --out DIR`: train and test every cell of an experiment grid.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from crs_mujoco import sweep
 from crs_mujoco.config import EnvConfig
 from crs_mujoco.records import format_summary, provenance, write_csv, write_json
 
@@ -202,6 +205,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ro.add_argument("--quiet", action="store_true", help="no progress bar")
     ro.set_defaults(func=cmd_rollout)
+    sweep.add_parser(sub)
     return parser
 
 
