@@ -209,6 +209,33 @@ class BatchedPursuit:
         else:
             self._seed(seed)
             self.episode[:] = 0
+        return self._start()
+
+    def reset_streams(
+        self, entropy: Sequence[int], key: Sequence[int], episode: Sequence[int]
+    ) -> tuple[Observation, dict]:
+        """Start env b in episode `episode[b]` of the seed stream (`entropy[b]`, `key[b]`).
+
+        Re-plays a logged episode from its start: the start positions are drawn from
+        `SeedSequence(entropy, spawn_key=(key, episode))`, exactly as when it was played.
+        """
+        columns = {"entropy": entropy, "key": key, "episode": episode}
+        for name, values in columns.items():
+            values = list(values)
+            if len(values) != self.num_envs or not all(
+                isinstance(v, numbers.Integral) and not isinstance(v, bool) and v >= 0
+                for v in values
+            ):
+                raise ValueError(
+                    f"reset_streams: {name} must be {self.num_envs} non-negative ints; got {values!r}"
+                )
+            columns[name] = values
+        self.seed_entropy[:] = [int(v) for v in columns["entropy"]]
+        self.seed_key = np.asarray(columns["key"], dtype=np.int64)
+        self.episode = np.asarray(columns["episode"], dtype=np.int64)
+        return self._start()
+
+    def _start(self) -> tuple[Observation, dict]:
         self._state = self._fresh(np.arange(self.num_envs))
         self._sync_bodies()
         self._obs = core.observe(self.rules, self._state)

@@ -18,7 +18,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from crs_mujoco import sweep
+from crs_mujoco import media_cli, sweep
 from crs_mujoco.config import EnvConfig
 from crs_mujoco.records import format_summary, provenance, write_csv, write_json
 
@@ -102,11 +102,18 @@ def _run_sections(args: argparse.Namespace) -> dict:
     return sections
 
 
+def _log_selection(args: argparse.Namespace):
+    from crs_mujoco.mcaplog import LogSelection
+
+    return LogSelection.parse(args.log_episodes, args.log_runs)
+
+
 def cmd_train(args: argparse.Namespace) -> Path:
     from crs_mujoco.runs import build_run, train
 
     try:
         run = build_run(_run_sections(args))
+        log = _log_selection(args)
     except (TypeError, ValueError) as err:
         raise SystemExit(f"error: {err}") from None
     game = run.game
@@ -117,12 +124,21 @@ def cmd_train(args: argparse.Namespace) -> Path:
         f"{run.test_episodes} test episodes, device={run.torch_device()}"
     )
     try:
-        summary = train(run, Path(args.out), provenance(), progress=not args.quiet)
+        summary = train(run, Path(args.out), provenance(), not args.quiet, log, args.log_layout)
     except (ValueError, RuntimeError) as err:
         raise SystemExit(f"error: {err}") from None
     print(format_summary(summary))
     print(f"wrote {args.out}/: config.json, checkpoint.pt, policy.pt, episodes.csv, summary.json")
+    _print_logs(Path(args.out) / "logs")
     return Path(args.out)
+
+
+def _print_logs(folder: Path) -> None:
+    index = folder / "index.json"
+    if index.is_file():
+        files = json.loads(index.read_text())["files"]
+        episodes = sum(len(f["episodes"]) for f in files)
+        print(f"episode logs: {len(files)} MCAP file(s), {episodes} episode(s), index {index}")
 
 
 def cmd_eval(args: argparse.Namespace) -> Path:
@@ -137,12 +153,35 @@ def cmd_eval(args: argparse.Namespace) -> Path:
             None if args.out is None else Path(args.out),
             provenance(),
             progress=not args.quiet,
+            log=_log_selection(args),
+            log_layout=args.log_layout,
         )
     except (TypeError, ValueError) as err:
         raise SystemExit(f"error: {err}") from None
     print(format_summary(summary))
     print(f"wrote {out}/summary.json")
+    _print_logs(out / "logs")
     return out
+
+
+def _log_options(p: argparse.ArgumentParser, default: str) -> None:
+    p.add_argument(
+        "--log-episodes",
+        default=default,
+        metavar="SPEC",
+        help="episodes written as MCAP logs under OUT/logs/: comma-separated [train:|test:]"
+        "EPISODES, EPISODES = all, N, A-B or A-B/S (every S-th), per run, counted from 0; "
+        f"'none' logs nothing (default {default})",
+    )
+    p.add_argument(
+        "--log-runs", default="all", help="runs (indices) whose episodes are logged (default all)"
+    )
+    p.add_argument(
+        "--log-layout",
+        default="episode",
+        choices=("episode", "batch"),
+        help="one MCAP file per episode (default) or one per phase",
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -172,6 +211,7 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--device", default=None, help="'auto' (default), 'cpu' or 'cuda'")
     tr.add_argument("--out", required=True, help="run folder")
     tr.add_argument("--quiet", action="store_true", help="no progress bar")
+    _log_options(tr, "test:0")
     tr.set_defaults(func=cmd_train)
     ev = sub.add_parser("eval", help="test a trained run, or fixed policies on its config")
     ev.add_argument("--run", required=True, help="a run folder written by train")
@@ -186,6 +226,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ev.add_argument("--out", default=None, help="folder for the summary (default: RUN/eval-P-vs-E)")
     ev.add_argument("--quiet", action="store_true", help="no progress bar")
+    _log_options(ev, "none")
     ev.set_defaults(func=cmd_eval)
     ro = sub.add_parser("rollout", help="play fixed policies and print the SPEC metrics")
     ro.add_argument("--episodes", type=int, default=300, help="episodes to play (default 300)")
@@ -206,10 +247,11 @@ def build_parser() -> argparse.ArgumentParser:
     ro.add_argument("--quiet", action="store_true", help="no progress bar")
     ro.set_defaults(func=cmd_rollout)
     sweep.add_parser(sub)
+    media_cli.add_parsers(sub)
     return parser
 
 
-def main(argv: list[str] | None = None) -> Path | None:
+def main(argv: list[str] | None = None) -> Path | int | None:
     args = build_parser().parse_args(argv)
     if args.command == "rollout" and args.episodes < 1:
         raise SystemExit(f"error: --episodes={args.episodes} must be >= 1")
@@ -218,9 +260,9 @@ def main(argv: list[str] | None = None) -> Path | None:
 
 def console_main() -> int:
     """Entry point of the `crs-mujoco` console script (exit status 0 on success)."""
-    main(sys.argv[1:])
-    return 0
+    result = main(sys.argv[1:])
+    return result if isinstance(result, int) and not isinstance(result, bool) else 0
 
 
 if __name__ == "__main__":
-    console_main()
+    sys.exit(console_main())

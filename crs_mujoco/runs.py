@@ -21,6 +21,7 @@ from tqdm.auto import tqdm
 
 from crs_mujoco.config import EnvConfig
 from crs_mujoco.dqn import DQNConfig
+from crs_mujoco.mcaplog import EpisodeLogger, LogSelection
 from crs_mujoco.records import atomic_write, write_csv, write_json
 from crs_mujoco.trainer import RunConfig, Trainer
 
@@ -131,10 +132,28 @@ def _drive(trainer: Trainer, out: Path | None, progress: bool, every: int) -> No
     bar.close()
 
 
-def train(run: RunConfig, out: Path, provenance: dict, progress: bool = True) -> dict:
-    """Train and test `run` into `out`, resuming from `out/checkpoint.pt` when present."""
+def _logger(folder: Path, log: LogSelection | None, layout: str, labels: dict, provenance: dict):
+    if log is None or log.empty:
+        return None
+    return EpisodeLogger(folder, log, layout, labels, provenance)
+
+
+def train(
+    run: RunConfig,
+    out: Path,
+    provenance: dict,
+    progress: bool = True,
+    log: LogSelection | None = None,
+    log_layout: str = "episode",
+) -> dict:
+    """Train and test `run` into `out`, resuming from `out/checkpoint.pt` when present.
+
+    `log` selects the episodes written as MCAP files under `out/logs/` (see
+    `mcaplog.EpisodeLogger`).
+    """
     out = Path(out)
     meta = {"run": run.to_dict(), **provenance}
+    logger = _logger(out / "logs", log, log_layout, {"run_dir": str(out)}, provenance)
     trainer = Trainer(run)
     ckpt = out / "checkpoint.pt"
     if (out / "config.json").is_file():
@@ -148,6 +167,8 @@ def train(run: RunConfig, out: Path, provenance: dict, progress: bool = True) ->
         trainer.load_state_dict(torch.load(ckpt, map_location=trainer.device, weights_only=False))
         print(f"resuming from {ckpt}: {len(trainer.records)} episodes done")
     write_json(out / "config.json", meta)
+    if logger is not None:
+        logger.attach(trainer)
     try:
         _drive(trainer, out, progress, run.checkpoint_every)
     except FloatingPointError as err:
@@ -156,6 +177,9 @@ def train(run: RunConfig, out: Path, provenance: dict, progress: bool = True) ->
             if ckpt.is_file()
             else f"training stopped: {err} (before the first checkpoint)"
         ) from None
+    finally:
+        if logger is not None:
+            logger.close()
     save_torch(ckpt, trainer.state_dict())
     save_torch(out / "policy.pt", {"run": run.to_dict(), "networks": trainer.policy_state()})
     write_csv(out / "episodes.csv", trainer.records)
@@ -183,10 +207,15 @@ def evaluate(
     provenance: dict,
     progress: bool = True,
     recorder=None,
+    log: LogSelection | None = None,
+    log_layout: str = "episode",
+    save: bool = True,
 ) -> tuple[dict, Path]:
     """Test a saved run's networks (or fixed policies on its config) on its test seeds.
 
-    `recorder` (a `trace.EpisodeRecorder`) records the episodes it selects.
+    `recorder` (a `trace.EpisodeRecorder`) records the episodes it selects; `log`
+    selects test episodes written as MCAP files under `OUT/logs/`; `save=False` writes
+    nothing (for videos).
     """
     run_dir = Path(run_dir)
     cfg_path = run_dir / "config.json"
@@ -229,10 +258,22 @@ def evaluate(
             learner.online.load_state_dict(networks[side])
         except RuntimeError as err:
             raise ValueError(f"{run_dir}'s {side} network does not fit its config: {err}") from None
-    trainer.recorder = recorder
-    _drive(trainer, None, progress, every=10**9)
-    summary = trainer.summary("test")
     out = Path(out) if out is not None else run_dir / f"eval-{p}-vs-{e}"
+    logger = _logger(out / "logs", log, log_layout, {"run_dir": str(run_dir)}, provenance)
+    if logger is not None and recorder is not None:
+        raise ValueError("evaluate: pass a recorder or a log selection, not both")
+    if logger is not None:
+        logger.attach(trainer)
+    else:
+        trainer.recorder = recorder
+    try:
+        _drive(trainer, None, progress, every=10**9)
+    finally:
+        if logger is not None:
+            logger.close()
+    summary = trainer.summary("test")
+    if not save:
+        return summary, out
     write_json(out / "config.json", {"run": run.to_dict(), "source": str(run_dir), **provenance})
     write_csv(out / "episodes.csv", trainer.records)
     write_json(out / "summary.json", summary)

@@ -183,9 +183,12 @@ class EpisodeRecorder:
         self,
         select: Selector,
         labels: Callable[[int, int], dict] | None = None,
+        on_finish: Callable[[EpisodeTrace], None] | None = None,
     ) -> None:
         self.select = select
         self.labels = labels or (lambda b, ep: {})
+        self.on_finish = on_finish
+        """Called with each trace as its episode ends (instead of keeping it in `finished`)."""
         self.open: dict[int, EpisodeTrace] = {}
         self.finished: list[EpisodeTrace] = []
 
@@ -229,7 +232,11 @@ class EpisodeRecorder:
             captured = trace.frames[-1].evader_captured | info["captured"][b]
             trace.frames.append(frame_of(info, b, captured))
             if info["done"][b]:
-                self.finished.append(self.open.pop(b))
+                done = self.open.pop(b)
+                if self.on_finish is None:
+                    self.finished.append(done)
+                else:
+                    self.on_finish(done)
         if env.autoreset and info["done"].any():
             fresh = state_info(env.state, env.obs)
             for b in np.flatnonzero(info["done"]):
