@@ -1,0 +1,385 @@
+"""Sweep result rows -> per-cell aggregates with 95% intervals, a results table, verdicts.
+
+Sources are sweep folders (`grid.json` + `rows/`, written by `crs-mujoco sweep`) or
+consolidated row files (`rows.jsonl.gz`, written here), so that figures and verdicts can
+be rebuilt from committed rows without training.
+
+Uncertainty: a cell's success rate and mean steps are the means over its seeds of each
+seed's test-episode mean. Their 95% intervals are percentile intervals of a two-level
+bootstrap: seeds are resampled with replacement, then each drawn seed's test episodes
+(a success count is redrawn as Binomial(n, p); a mean number of steps as normal with the
+seed's standard error). Cells are independent runs and are resampled independently;
+every statistic of the verdicts (`analysis/verdicts.py`) is recomputed on the same
+replicates. With one seed only the test episodes are resampled, so the intervals then
+say nothing about seed-to-seed variation.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import gzip
+import io
+import json
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+EXPERIMENTS = {
+    "r0": {"x": "r0", "label": "R0", "figures": (5, 6)},
+    "effectiveness": {"x": None, "label": None, "figures": (7, 8)},
+    "delay": {"x": "tau", "label": "delay τ (steps)", "figures": (9, 10)},
+    "radius": {"x": "rd", "label": "rd (rc = rd / 2)", "figures": (11, 12)},
+    "ratio": {"x": "rc", "label": "rc / rd (rd = 30)", "figures": (13, 14)},
+    "baselines": {"x": "pursuer_policy", "label": "pursuer policy", "figures": ()},
+}
+"""How the analysis reads each experiment: the x-axis field of its cells."""
+BOOTSTRAP = 2000
+"""Default bootstrap replicates."""
+
+
+@dataclass
+class Point:
+    """One cell of one experiment, aggregated over its seeds."""
+
+    experiment: str
+    setting: str
+    scenario: int
+    n_pursuers: int
+    n_evaders: int
+    x: object
+    """The experiment's axis value (tau, rd, rc, r0, policy; None for effectiveness)."""
+    cell_id: str
+    rows: list[dict] = field(default_factory=list)
+    """One row per seed, sorted by seed."""
+    success_reps: np.ndarray | None = None
+    """(B,) bootstrap replicates of the success rate."""
+    steps_reps: np.ndarray | None = None
+
+    @property
+    def seeds(self) -> list[int]:
+        return [r["seed"] for r in self.rows]
+
+    @property
+    def team(self) -> tuple[int, int]:
+        return (self.n_pursuers, self.n_evaders)
+
+    @property
+    def success(self) -> float:
+        return float(np.mean([r["test"]["success_rate"] for r in self.rows]))
+
+    @property
+    def steps(self) -> float:
+        return float(np.mean([r["test"]["mean_steps"] for r in self.rows]))
+
+    @property
+    def exit_rate(self) -> float:
+        return float(np.mean([r["test"]["exit_rate"] for r in self.rows]))
+
+    @property
+    def episodes(self) -> int:
+        return int(sum(r["test"]["episodes"] for r in self.rows))
+
+    def ci(self, metric: str) -> tuple[float, float]:
+        reps = self.success_reps if metric == "success" else self.steps_reps
+        return tuple(float(v) for v in np.percentile(reps, [2.5, 97.5]))
+
+
+# -- loading --------------------------------------------------------------------------
+def _read_source(source: Path) -> list[dict]:
+    source = Path(source)
+    if source.is_dir():
+        if (source / "rows").is_dir():
+            return [json.loads(p.read_text()) for p in sorted((source / "rows").glob("*.json"))]
+        if (source / "rows.jsonl.gz").is_file():
+            source = source / "rows.jsonl.gz"
+        else:
+            raise ValueError(f"{source} is neither a sweep folder (rows/) nor holds rows.jsonl.gz")
+    if not source.is_file():
+        raise ValueError(f"no such sweep folder or row file: {source}")
+    opener = gzip.open if source.suffix == ".gz" else open
+    with opener(source, "rt") as f:
+        return [json.loads(line) for line in f if line.strip()]
+
+
+def load_rows(sources: Iterable[Path]) -> list[dict]:
+    """Rows of every source; a (cell, seed) found twice is kept once (the first)."""
+    seen: dict[tuple[str, int], dict] = {}
+    for src in sources:
+        for row in _read_source(src):
+            seen.setdefault((row["cell_id"], row["seed"]), row)
+    return [seen[k] for k in sorted(seen)]
+
+
+def write_rows(path: Path, rows: Sequence[dict]) -> None:
+    """Consolidated rows, one JSON per line, gzip (deterministic: no time stamp)."""
+    from crs_mujoco.records import atomic_write
+
+    text = "".join(json.dumps(r, sort_keys=True, separators=(",", ":")) + "\n" for r in rows)
+    buf = io.BytesIO()
+    with gzip.GzipFile(fileobj=buf, mode="wb", mtime=0) as gz:
+        gz.write(text.encode())
+    atomic_write(path, lambda f: f.write(buf.getvalue()))
+
+
+# -- aggregation ----------------------------------------------------------------------
+def _x_of(experiment: str, row: dict):
+    name = EXPERIMENTS.get(experiment, {}).get("x")
+    if name is None:
+        return None
+    run = row["run"]
+    return run["env"][name] if name in run["env"] else run[name]
+
+
+def points(rows: Sequence[dict]) -> list[Point]:
+    """One Point per (experiment, cell), its rows sorted by seed."""
+    out: dict[tuple[str, str], Point] = {}
+    for row in rows:
+        env = row["run"]["env"]
+        for exp in row["experiments"]:
+            key = (exp, row["cell_id"])
+            if key not in out:
+                out[key] = Point(
+                    exp,
+                    row["setting"],
+                    int(env["scenario"]),
+                    int(env["n_pursuers"]),
+                    int(env["n_evaders"]),
+                    _x_of(exp, row),
+                    row["cell_id"],
+                )
+            out[key].rows.append(row)
+    for p in out.values():
+        p.rows.sort(key=lambda r: r["seed"])
+    return sorted(
+        out.values(),
+        key=lambda p: (p.experiment, p.setting, p.scenario, p.n_evaders, p.n_pursuers, str(p.x)),
+    )
+
+
+def bootstrap(pts: Sequence[Point], replicates: int, rng: np.random.Generator) -> None:
+    """Fill each point's success_reps / steps_reps (see the module docstring)."""
+    for p in pts:
+        test = [r["test"] for r in p.rows]
+        n = np.array([t["episodes"] for t in test], dtype=np.int64)
+        rate = np.array([t["success_rate"] for t in test])
+        mean = np.array([t["mean_steps"] for t in test])
+        se = np.array([t.get("steps_sd", 0.0) for t in test]) / np.sqrt(n)
+        pick = rng.integers(0, len(n), size=(replicates, len(n)))
+        p.success_reps = (rng.binomial(n[pick], rate[pick]) / n[pick]).mean(1)
+        cap = float(p.rows[0]["run"]["env"]["max_steps"])
+        draw = mean[pick] + se[pick] * rng.standard_normal(pick.shape)
+        p.steps_reps = np.clip(draw, 1.0, cap).mean(1)  # steps lie in [1, max_steps]
+
+
+# -- the results table ----------------------------------------------------------------
+TABLE_FIELDS = (
+    "experiment",
+    "setting",
+    "scenario",
+    "n_pursuers",
+    "n_evaders",
+    "axis",
+    "x",
+    "seeds",
+    "test_episodes",
+    "success_rate",
+    "success_lo",
+    "success_hi",
+    "mean_steps",
+    "steps_lo",
+    "steps_hi",
+    "exit_rate",
+    "success_per_seed",
+    "train_episodes",
+)
+
+
+def table(pts: Sequence[Point]) -> list[dict]:
+    out = []
+    for p in pts:
+        s_lo, s_hi = p.ci("success")
+        t_lo, t_hi = p.ci("steps")
+        out.append(
+            {
+                "experiment": p.experiment,
+                "setting": p.setting,
+                "scenario": p.scenario,
+                "n_pursuers": p.n_pursuers,
+                "n_evaders": p.n_evaders,
+                "axis": EXPERIMENTS.get(p.experiment, {}).get("x") or "",
+                "x": "" if p.x is None else p.x,
+                "seeds": len(p.rows),
+                "test_episodes": p.episodes,
+                "success_rate": round(p.success, 4),
+                "success_lo": round(s_lo, 4),
+                "success_hi": round(s_hi, 4),
+                "mean_steps": round(p.steps, 2),
+                "steps_lo": round(t_lo, 2),
+                "steps_hi": round(t_hi, 2),
+                "exit_rate": round(p.exit_rate, 4),
+                "success_per_seed": " ".join(f"{r['test']['success_rate']:.3f}" for r in p.rows),
+                "train_episodes": p.rows[0]["train"]["episodes"],
+            }
+        )
+    return out
+
+
+def table_markdown(rows: Sequence[dict]) -> str:
+    lines = []
+    groups: dict[tuple[str, str], list[dict]] = {}
+    for r in rows:
+        groups.setdefault((r["experiment"], r["setting"]), []).append(r)
+    for (exp, setting), items in groups.items():
+        axis = items[0]["axis"] or "-"
+        lines += [
+            f"### {exp}, {setting}",
+            "",
+            f"| scenario | team (P/E) | {axis} | seeds | success [95% CI] | mean steps [95% CI] | exit rate |",
+            "|---:|---:|---:|---:|---:|---:|---:|",
+        ]
+        for r in items:
+            lines.append(
+                f"| {r['scenario']} | {r['n_pursuers']}/{r['n_evaders']} | {r['x']} | {r['seeds']} "
+                f"| {r['success_rate']:.3f} [{r['success_lo']:.3f}, {r['success_hi']:.3f}] "
+                f"| {r['mean_steps']:.1f} [{r['steps_lo']:.1f}, {r['steps_hi']:.1f}] "
+                f"| {r['exit_rate']:.3f} |"
+            )
+        lines.append("")
+    return "\n".join(lines)
+
+
+def _write_csv(path: Path, rows: Sequence[dict]) -> None:
+    from crs_mujoco.records import atomic_write
+
+    text = io.StringIO()
+    writer = csv.DictWriter(text, fieldnames=list(TABLE_FIELDS), lineterminator="\n")
+    writer.writeheader()
+    writer.writerows(rows)
+    atomic_write(path, lambda f: f.write(text.getvalue().encode()))
+
+
+# -- the whole analysis ---------------------------------------------------------------
+def run_summary(rows: Sequence[dict]) -> dict:
+    """What was run: cells, seeds, episodes and recorded wall time per experiment."""
+    out: dict[str, dict] = {}
+    chunk_wall: dict[str, float] = {}
+    for r in rows:
+        chunk = r.get("chunk", {})
+        if chunk:
+            chunk_wall[chunk["id"]] = max(chunk_wall.get(chunk["id"], 0.0), chunk["wall_s"])
+        for exp in r["experiments"]:
+            e = out.setdefault(
+                exp,
+                {"cells": set(), "rows": 0, "seeds": set(), "settings": set(), "episodes": set()},
+            )
+            e["cells"].add(r["cell_id"])
+            e["rows"] += 1
+            e["seeds"].add(r["seed"])
+            e["settings"].add(r["setting"])
+            e["episodes"].add((r["train"]["episodes"], r["test"]["episodes"]))
+    summary = {
+        exp: {
+            "cells": len(e["cells"]),
+            "rows": e["rows"],
+            "seeds": sorted(e["seeds"]),
+            "settings": sorted(e["settings"]),
+            "train_test_episodes": sorted(e["episodes"]),
+        }
+        for exp, e in sorted(out.items())
+    }
+    return {
+        "experiments": summary,
+        "rows": len(rows),
+        "chunks": len(chunk_wall),
+        "chunk_wall_s_total": round(sum(chunk_wall.values()), 1),
+        "env_steps": int(sum(r.get("env_steps", {}).get("train", 0) for r in rows))
+        + int(sum(r.get("env_steps", {}).get("test", 0) for r in rows)),
+    }
+
+
+def analyze(
+    sources: Sequence[Path],
+    out: Path,
+    replicates: int = BOOTSTRAP,
+    seed: int = 0,
+    figures: bool = True,
+) -> dict:
+    """Rows -> out/{rows.jsonl.gz, table.csv, table.md, verdicts.json, verdicts.md, figures/}."""
+    from analysis import verdicts as verdicts_mod
+    from crs_mujoco.records import atomic_write, write_json
+
+    out = Path(out)
+    rows = load_rows(sources)
+    if not rows:
+        raise ValueError(f"no result rows in {[str(s) for s in sources]}")
+    rng = np.random.default_rng(seed)
+    pts = points(rows)
+    bootstrap(pts, replicates, rng)
+    tab = table(pts)
+    if not any(Path(s).resolve() == (out / "rows.jsonl.gz").resolve() for s in sources):
+        write_rows(out / "rows.jsonl.gz", rows)
+    _write_csv(out / "table.csv", tab)
+    atomic_write(out / "table.md", lambda f: f.write(table_markdown(tab).encode()))
+    verdicts = verdicts_mod.all_verdicts(pts)
+    meta = {
+        "bootstrap_replicates": replicates,
+        "bootstrap_seed": seed,
+        "sources": [str(s) for s in sources],
+        **run_summary(rows),
+    }
+    write_json(out / "verdicts.json", {"meta": meta, "claims": verdicts})
+    atomic_write(
+        out / "verdicts.md", lambda f: f.write(verdicts_mod.markdown(verdicts, meta).encode())
+    )
+    written = []
+    if figures:
+        from analysis import figures as figures_mod
+
+        written = figures_mod.all_figures(pts, out / "figures")
+    return {
+        "out": out,
+        "points": len(pts),
+        "rows": len(rows),
+        "figures": written,
+        "claims": verdicts,
+    }
+
+
+def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
+    ap = argparse.ArgumentParser(
+        prog="python -m analysis",
+        description="Aggregate sweep rows: results table, verdicts per claim, figures.",
+    )
+    ap.add_argument("sources", nargs="+", help="sweep folders or rows.jsonl.gz files")
+    ap.add_argument("--out", required=True, help="folder for the table, verdicts and figures")
+    ap.add_argument("--bootstrap", type=int, default=BOOTSTRAP, help="bootstrap replicates")
+    ap.add_argument("--seed", type=int, default=0, help="seed of the bootstrap generator")
+    ap.add_argument("--no-figures", action="store_true", help="table and verdicts only")
+    return ap.parse_args(argv)
+
+
+def main(argv: Sequence[str] | None = None) -> Path:
+    args = parse_args(argv)
+    if args.bootstrap < 100:
+        raise SystemExit(f"error: --bootstrap={args.bootstrap} must be >= 100")
+    try:
+        result = analyze(
+            [Path(s) for s in args.sources],
+            Path(args.out),
+            args.bootstrap,
+            args.seed,
+            not args.no_figures,
+        )
+    except ValueError as err:
+        raise SystemExit(f"error: {err}") from None
+    from analysis.verdicts import short_lines
+
+    print(f"{result['rows']} rows, {result['points']} cells x experiments -> {result['out']}/")
+    for line in short_lines(result["claims"]):
+        print(line)
+    if result["figures"]:
+        print(f"{len(result['figures'])} figure files in {result['out']}/figures/")
+    return Path(args.out)

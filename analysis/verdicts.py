@@ -1,0 +1,401 @@
+"""A verdict per claim of the paper's section 5, computed from the rows with its uncertainty.
+
+Every statistic is computed on the point estimates and on each bootstrap replicate of
+`analysis/aggregate.py` (seeds, then test episodes, resampled); its 95% interval is the
+2.5-97.5 percentile range of the replicates. A panel is one curve of the paper's
+figures: a setting, a start scenario and a team. Rules, per panel:
+
+1. "Success falls as tau grows" (Figs. 9-10): Spearman's rank correlation rho of tau
+   and the success rate. supported: the interval of rho lies below 0; contradicted:
+   above 0; otherwise inconclusive (also when success is the same at every tau, where
+   rho is undefined in more than half of the replicates).
+2. "More pursuers soften the effect of delay" (Figs. 9-10): per scenario and evader
+   count, the least-squares slope of success on tau for the largest team minus that of
+   the smallest. supported: the interval of the difference lies above 0 (the larger
+   team loses less success per step of delay); contradicted: below 0.
+3. "Success peaks at an interior radius" (Figs. 11-12, rc = rd / 2 in {5, ..., 25}):
+   supported when some interior rd has a success rate above both end points, each
+   difference with its interval above 0 (the interior rc values 10, 15, 20 are 1/10
+   to 1/5 of the 100-cell arena, and the peak's rc is reported); contradicted when
+   every interior point lies below an end point with that difference's interval
+   below 0; otherwise inconclusive.
+4. "The rc / rd ratio shows increase, decrease, increase" (Figs. 13-14): supported
+   when there are ratios a < b < c < d with success(b) > success(a),
+   success(b) > success(c) and success(d) > success(c), all three differences with
+   intervals on the right side of 0; contradicted when no such a, b, c, d exist even
+   counting differences whose interval contains 0 as either sign; otherwise
+   inconclusive.
+
+A claim's verdict per setting sums its panels: supported when at least half of the
+panels are supported and none contradicted, contradicted when at least half are
+contradicted and none supported, otherwise mixed (some of each) or inconclusive. No
+correction for the many panels is made: each panel's interval is a 95% interval.
+
+The baselines comparison (not a claim of the paper) reports, per setting and scenario,
+CRS-DQN's success minus each baseline's with its interval.
+"""
+
+from __future__ import annotations
+
+import itertools
+import warnings
+from collections.abc import Sequence
+
+import numpy as np
+
+SUPPORTED, CONTRADICTED, INCONCLUSIVE, MIXED = "supported", "contradicted", "inconclusive", "mixed"
+CLAIMS = {
+    "delay_monotone": "success falls monotonically as tau grows (Figs. 9-10)",
+    "pursuers_soften_delay": "more pursuers soften the effect of delay (Figs. 9-10)",
+    "radius_interior_peak": "success peaks at an interior radius, rc about 1/10-1/5 of the arena "
+    "(Figs. 11-12)",
+    "ratio_up_down_up": "success against rc / rd shows increase, decrease, increase (Figs. 13-14)",
+}
+
+
+# -- statistics on (B, n) replicate matrices ------------------------------------------
+def ranks(y: np.ndarray) -> np.ndarray:
+    """Ranks along the last axis, ties getting their average rank (1-based)."""
+    y = np.asarray(y, dtype=np.float64)
+    order = np.argsort(y, axis=-1, kind="stable")
+    r = np.empty_like(y)
+    n = y.shape[-1]
+    np.put_along_axis(r, order, np.arange(1, n + 1, dtype=np.float64) * np.ones_like(y), -1)
+    # average the ranks of ties
+    out = r.copy()
+    flat_y = y.reshape(-1, n)
+    flat_r = out.reshape(-1, n)
+    for i in range(flat_y.shape[0]):
+        vals, inv, counts = np.unique(flat_y[i], return_inverse=True, return_counts=True)
+        if len(vals) < n:
+            sums = np.bincount(inv, weights=flat_r[i])
+            flat_r[i] = (sums / counts)[inv]
+    return flat_r.reshape(y.shape)
+
+
+def spearman(x: Sequence[float], y: np.ndarray) -> np.ndarray:
+    """Spearman's rho of x (n,) with each row of y (..., n); nan where y is constant."""
+    rx = ranks(np.asarray(x, dtype=np.float64))
+    ry = ranks(y)
+    rx = rx - rx.mean()
+    ry = ry - ry.mean(-1, keepdims=True)
+    denom = np.sqrt((rx * rx).sum() * (ry * ry).sum(-1))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(denom > 0, (ry * rx).sum(-1) / np.where(denom > 0, denom, 1), np.nan)
+
+
+def slope(x: Sequence[float], y: np.ndarray) -> np.ndarray:
+    """Least-squares slope of each row of y (..., n) on x (n,)."""
+    x = np.asarray(x, dtype=np.float64)
+    xc = x - x.mean()
+    return ((y - y.mean(-1, keepdims=True)) * xc).sum(-1) / (xc * xc).sum()
+
+
+def interval(reps: np.ndarray) -> list[float]:
+    reps = np.asarray(reps, dtype=np.float64)
+    reps = reps[np.isfinite(reps)]
+    if len(reps) == 0:
+        return [float("nan"), float("nan")]
+    return [float(v) for v in np.percentile(reps, [2.5, 97.5])]
+
+
+def sign_of(ci: Sequence[float]) -> int:
+    """+1 if the interval lies above 0, -1 below, 0 when it contains 0 (or is undefined)."""
+    lo, hi = ci
+    if lo > 0:
+        return 1
+    if hi < 0:
+        return -1
+    return 0
+
+
+# -- the four claims on one panel -----------------------------------------------------
+def monotone_decrease(x: Sequence[float], est: np.ndarray, reps: np.ndarray) -> dict:
+    """Claim 1 on one curve: est (n,), reps (B, n)."""
+    rho = float(spearman(x, np.asarray(est)[None])[0])
+    rho_reps = spearman(x, reps)
+    defined = np.isfinite(rho_reps).mean()
+    ci = interval(rho_reps)
+    if defined < 0.5:
+        verdict = INCONCLUSIVE
+    else:
+        verdict = {-1: SUPPORTED, 1: CONTRADICTED, 0: INCONCLUSIVE}[sign_of(ci)]
+    return {"rho": rho, "rho_ci95": ci, "verdict": verdict}
+
+
+def softening(x: Sequence[float], small: tuple, large: tuple) -> dict:
+    """Claim 2: slope(large team) - slope(small team); each team (est (n,), reps (B, n))."""
+    d = float(slope(x, np.asarray(large[0])[None])[0] - slope(x, np.asarray(small[0])[None])[0])
+    d_reps = slope(x, large[1]) - slope(x, small[1])
+    ci = interval(d_reps)
+    verdict = {1: SUPPORTED, -1: CONTRADICTED, 0: INCONCLUSIVE}[sign_of(ci)]
+    return {
+        "slope_small": float(slope(x, np.asarray(small[0])[None])[0]),
+        "slope_large": float(slope(x, np.asarray(large[0])[None])[0]),
+        "difference": d,
+        "difference_ci95": ci,
+        "verdict": verdict,
+    }
+
+
+def interior_peak(x: Sequence[float], est: np.ndarray, reps: np.ndarray) -> dict:
+    """Claim 3 on one curve (x sorted)."""
+    est = np.asarray(est, dtype=np.float64)
+    n = len(est)
+    best, found, every_below = None, False, True
+    for b in range(1, n - 1):
+        ci_first = interval(reps[:, b] - reps[:, 0])
+        ci_last = interval(reps[:, b] - reps[:, -1])
+        s1, s2 = sign_of(ci_first), sign_of(ci_last)
+        if s1 == 1 and s2 == 1 and (best is None or est[b] > est[best]):
+            best, found = b, True
+        if not (s1 == -1 or s2 == -1):
+            every_below = False
+    verdict = SUPPORTED if found else CONTRADICTED if every_below else INCONCLUSIVE
+    argmax = int(np.argmax(est))
+    return {
+        "argmax_x": x[argmax],
+        "peak_x": None if best is None else x[best],
+        "values": [round(float(v), 4) for v in est],
+        "verdict": verdict,
+    }
+
+
+def up_down_up(x: Sequence[float], est: np.ndarray, reps: np.ndarray) -> dict:
+    """Claim 4 on one curve (x sorted)."""
+    n = reps.shape[1]
+    sign = {}
+    for i, j in itertools.combinations(range(n), 2):
+        sign[(i, j)] = sign_of(interval(reps[:, j] - reps[:, i]))  # + : rises from i to j
+    supported, possible = None, False
+    for a, b, c, d in itertools.combinations(range(n), 4):
+        steps = (sign[(a, b)], -sign[(b, c)], sign[(c, d)])
+        if all(s == 1 for s in steps) and supported is None:
+            supported = [x[a], x[b], x[c], x[d]]
+        if all(s != -1 for s in steps):
+            possible = True
+    verdict = SUPPORTED if supported else INCONCLUSIVE if possible else CONTRADICTED
+    return {
+        "values": [round(float(v), 4) for v in np.asarray(est)],
+        "pattern_at": supported,
+        "verdict": verdict,
+    }
+
+
+# -- claims over the panels -----------------------------------------------------------
+def combine(verdicts: Sequence[str]) -> str:
+    n = len(verdicts)
+    if n == 0:
+        return INCONCLUSIVE
+    sup, con = verdicts.count(SUPPORTED), verdicts.count(CONTRADICTED)
+    if sup * 2 >= n and con == 0:
+        return SUPPORTED
+    if con * 2 >= n and sup == 0:
+        return CONTRADICTED
+    if sup and con:
+        return MIXED
+    return INCONCLUSIVE
+
+
+def _curves(pts, experiment: str):
+    """{(setting, scenario, team): (x sorted, est (n,), reps (B, n))} for an experiment."""
+    groups: dict[tuple, list] = {}
+    for p in pts:
+        if p.experiment == experiment:
+            groups.setdefault((p.setting, p.scenario, p.team), []).append(p)
+    out = {}
+    for key, items in sorted(groups.items()):
+        items.sort(key=lambda p: p.x)
+        x = [p.x for p in items]
+        est = np.array([p.success for p in items])
+        reps = np.stack([p.success_reps for p in items], axis=1)
+        out[key] = (x, est, reps)
+    return out
+
+
+def _panel(key, **stats) -> dict:
+    setting, scenario, team = key
+    return {"setting": setting, "scenario": scenario, "team": f"{team[0]}P/{team[1]}E", **stats}
+
+
+def _claim(name: str, panels: list[dict], extra: dict | None = None) -> dict:
+    settings = sorted({p["setting"] for p in panels})
+    per_setting = {
+        s: {
+            "verdict": combine([p["verdict"] for p in panels if p["setting"] == s]),
+            "panels": len([p for p in panels if p["setting"] == s]),
+            "counts": {
+                v: sum(1 for p in panels if p["setting"] == s and p["verdict"] == v)
+                for v in (SUPPORTED, CONTRADICTED, INCONCLUSIVE)
+            },
+        }
+        for s in settings
+    }
+    return {"claim": CLAIMS[name], "per_setting": per_setting, "panels": panels, **(extra or {})}
+
+
+def all_verdicts(pts) -> dict:
+    out: dict[str, dict] = {}
+    delay = _curves(pts, "delay")
+    if delay:
+        panels = [_panel(k, **monotone_decrease(*v)) for k, v in delay.items()]
+        extra = {}
+        for setting in sorted({k[0] for k in delay}):
+            keys = [k for k in delay if k[0] == setting]
+            x = delay[keys[0]][0]
+            if all(delay[k][0] == x for k in keys):
+                # panels where success is constant (rho undefined) are left out of the mean
+                with np.errstate(invalid="ignore"), warnings.catch_warnings():
+                    warnings.simplefilter("ignore", RuntimeWarning)
+                    mean_reps = np.nanmean(np.stack([spearman(x, delay[k][2]) for k in keys]), 0)
+                    mean_est = np.nanmean([spearman(x, delay[k][1][None])[0] for k in keys])
+                extra[f"mean_rho_{setting}"] = {
+                    "rho": float(mean_est),
+                    "rho_ci95": interval(mean_reps),
+                }
+        out["delay_monotone"] = _claim("delay_monotone", panels, extra)
+        soft = []
+        for setting, scenario, ne in sorted({(k[0], k[1], k[2][1]) for k in delay}):
+            teams = sorted(k[2] for k in delay if k[:2] == (setting, scenario) and k[2][1] == ne)
+            if len(teams) < 2:
+                continue
+            small = delay[(setting, scenario, teams[0])]
+            large = delay[(setting, scenario, teams[-1])]
+            stats = softening(small[0], small[1:], large[1:])
+            soft.append(
+                {
+                    "setting": setting,
+                    "scenario": scenario,
+                    "team": f"{teams[0][0]}P vs {teams[-1][0]}P against {ne}E",
+                    **stats,
+                }
+            )
+        if soft:
+            out["pursuers_soften_delay"] = _claim("pursuers_soften_delay", soft)
+    radius = _curves(pts, "radius")
+    if radius:
+        panels = [_panel(k, **interior_peak(*v)) for k, v in radius.items() if len(v[0]) >= 3]
+        out["radius_interior_peak"] = _claim("radius_interior_peak", panels)
+    ratio = _curves(pts, "ratio")
+    if ratio:
+        panels = [_panel(k, **up_down_up(*v)) for k, v in ratio.items() if len(v[0]) >= 4]
+        out["ratio_up_down_up"] = _claim("ratio_up_down_up", panels)
+    base = baselines(pts)
+    if base:
+        out["baselines"] = base
+    return out
+
+
+def baselines(pts) -> dict | None:
+    """CRS-DQN's success minus each pursuer baseline's, per setting and scenario."""
+    items = [p for p in pts if p.experiment == "baselines"]
+    if not items:
+        return None
+    rows = []
+    for setting, scenario in sorted({(p.setting, p.scenario) for p in items}):
+        here = {p.x: p for p in items if (p.setting, p.scenario) == (setting, scenario)}
+        ref = here.get("crs-dqn")
+        for policy, p in sorted(here.items()):
+            row = {
+                "setting": setting,
+                "scenario": scenario,
+                "pursuer_policy": policy,
+                "success": p.success,
+                "success_ci95": list(p.ci("success")),
+                "mean_steps": p.steps,
+                "seeds": len(p.rows),
+            }
+            if ref is not None and policy != "crs-dqn":
+                ci = interval(ref.success_reps - p.success_reps)
+                row["crs_dqn_minus_this"] = ref.success - p.success
+                row["crs_dqn_minus_this_ci95"] = ci
+                row["crs_dqn_is"] = {1: "better", -1: "worse", 0: "not distinguishable"}[
+                    sign_of(ci)
+                ]
+            rows.append(row)
+    return {"claim": "what the learning adds at the default configuration", "rows": rows}
+
+
+# -- reports --------------------------------------------------------------------------
+def _ci(ci) -> str:
+    return f"[{ci[0]:.3f}, {ci[1]:.3f}]"
+
+
+def short_lines(claims: dict) -> list[str]:
+    lines = []
+    for name, c in claims.items():
+        if name == "baselines":
+            continue
+        for setting, s in c["per_setting"].items():
+            counts = ", ".join(f"{k} {v}" for k, v in s["counts"].items())
+            lines.append(f"{name:<24}{setting:<8} {s['verdict']:<13} ({counts})")
+    return lines
+
+
+def markdown(claims: dict, meta: dict) -> str:
+    lines = ["# Verdicts", ""]
+    lines.append(
+        f"{meta['rows']} result rows; bootstrap of {meta['bootstrap_replicates']} replicates "
+        f"(seed {meta['bootstrap_seed']}); rules in `analysis/verdicts.py`."
+    )
+    lines += ["", "| claim | setting | verdict | panels: supported / contradicted / inconclusive |"]
+    lines.append("|---|---|---|---|")
+    for name, c in claims.items():
+        if name == "baselines":
+            continue
+        for setting, s in c["per_setting"].items():
+            k = s["counts"]
+            lines.append(
+                f"| {c['claim']} | {setting} | **{s['verdict']}** | "
+                f"{k[SUPPORTED]} / {k[CONTRADICTED]} / {k[INCONCLUSIVE]} |"
+            )
+    for name, c in claims.items():
+        if name == "baselines":
+            continue
+        lines += ["", f"## {c['claim']}", ""]
+        for key, value in c.items():
+            if key.startswith("mean_rho_"):
+                lines.append(
+                    f"Mean rho over the panels ({key[9:]}): {value['rho']:.3f} "
+                    f"{_ci(value['rho_ci95'])}"
+                )
+                lines.append("")
+        panels = c["panels"]
+        stat_keys = [k for k in panels[0] if k not in ("setting", "scenario", "team", "verdict")]
+        lines.append("| setting | scenario | team | " + " | ".join(stat_keys) + " | verdict |")
+        lines.append("|---" * (4 + len(stat_keys)) + "|")
+        for p in panels:
+            cells = []
+            for k in stat_keys:
+                v = p[k]
+                if isinstance(v, float):
+                    cells.append(f"{v:.3f}")
+                elif isinstance(v, list) and len(v) == 2 and all(isinstance(u, float) for u in v):
+                    cells.append(_ci(v))
+                else:
+                    cells.append(str(v))
+            lines.append(
+                f"| {p['setting']} | {p['scenario']} | {p['team']} | "
+                + " | ".join(cells)
+                + f" | {p['verdict']} |"
+            )
+    if "baselines" in claims:
+        lines += ["", "## Baselines at the default configuration", ""]
+        lines.append(
+            "| setting | scenario | pursuers | seeds | success [95% CI] | mean steps | "
+            "CRS-DQN minus this [95% CI] |"
+        )
+        lines.append("|---|---:|---|---:|---:|---:|---:|")
+        for r in claims["baselines"]["rows"]:
+            diff = (
+                f"{r['crs_dqn_minus_this']:+.3f} {_ci(r['crs_dqn_minus_this_ci95'])} "
+                f"({r['crs_dqn_is']})"
+                if "crs_dqn_minus_this" in r
+                else "-"
+            )
+            lines.append(
+                f"| {r['setting']} | {r['scenario']} | {r['pursuer_policy']} | {r['seeds']} | "
+                f"{r['success']:.3f} {_ci(r['success_ci95'])} | {r['mean_steps']:.1f} | {diff} |"
+            )
+    lines.append("")
+    return "\n".join(lines)
