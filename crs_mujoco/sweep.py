@@ -147,12 +147,23 @@ class Cell:
         return sorted(self.axes)
 
 
+def _canonical(value: Any) -> Any:
+    """Numbers as floats, so that rd = 20 (a TOML integer) and rd = 20.0 name one cell."""
+    if isinstance(value, dict):
+        return {k: _canonical(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_canonical(v) for v in value]
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        return float(value)
+    return value
+
+
 def cell_id(run) -> str:
     """A stable name of a configuration: hash of its RunConfig without ID_EXCLUDED."""
     data = run.to_dict()
     for name in ID_EXCLUDED:
         data.pop(name)
-    text = json.dumps(data, sort_keys=True, separators=(",", ":"))
+    text = json.dumps(_canonical(data), sort_keys=True, separators=(",", ":"))
     return hashlib.sha1(text.encode()).hexdigest()[:12]
 
 

@@ -1,0 +1,259 @@
+"""Sweeps: grid expansion, atomic rows, resume, refusals, the local and Ray backends."""
+
+import json
+import shutil
+
+import pytest
+
+from crs_mujoco import sweep
+from crs_mujoco.cli import main as cli_main
+
+TINY = """
+[grid]
+experiment = "delay"
+tau = [1, 3]
+team = [{ n_pursuers = 1, n_evaders = 1 }, { n_pursuers = 2, n_evaders = 1 }]
+
+[env]
+max_steps = 12
+
+[dqn]
+learning_starts = 8
+eps_decay_episodes = 2
+batch_size = 8
+
+[run]
+train_episodes = 3
+test_episodes = 3
+torch_threads = 1
+"""
+
+
+@pytest.fixture()
+def tiny(tmp_path):
+    path = tmp_path / "tiny.toml"
+    path.write_text(TINY)
+    return str(path)
+
+
+def rows_of(out):
+    return {p.name: json.loads(p.read_text()) for p in sorted((out / "rows").glob("*.json"))}
+
+
+# -- expansion ------------------------------------------------------------------------
+@pytest.mark.parametrize(
+    "preset, per_setting",
+    [
+        ("r0", 12 * 2),
+        ("effectiveness", 6 * 2),
+        ("delay", 10 * 6 * 2),
+        ("radius", 5 * 5 * 2),
+        ("ratio", 5 * 5 * 2),
+        ("baselines", 4 * 2),
+    ],
+)
+def test_grid_sizes_per_preset(preset, per_setting):
+    assert len(sweep.expand([preset], "walled")) == per_setting
+    assert len(sweep.expand([preset], "literal")) == per_setting
+    assert len(sweep.expand([preset], "both")) == 2 * per_setting
+
+
+def test_cells_carry_the_axis_values_and_the_setting():
+    cells = sweep.expand(["radius"], "both")
+    pairs = {(c.run.env.rd, c.run.env.rc) for c in cells}
+    assert pairs == {(10, 5), (20, 10), (30, 15), (40, 20), (50, 25)}
+    walled = [c for c in cells if c.setting == "walled"]
+    assert {c.run.env.boundary for c in walled} == {"wall"}
+    assert {c.run.env.pursuer_mask for c in walled} == {"halfplane"}
+    literal = [c for c in cells if c.setting == "literal"]
+    assert {(c.run.env.boundary, c.run.env.evader_mask) for c in literal} == {("exit", "paper")}
+    ratio = sweep.expand(["ratio"], "literal")
+    assert {c.run.env.rd for c in ratio} == {30} and {c.run.env.rc for c in ratio} == {
+        6,
+        10,
+        15,
+        20,
+        24,
+    }
+    assert {c.run.pursuer_policy for c in sweep.expand(["baselines"], "walled")} == {
+        "crs-dqn",
+        "dqn",
+        "rule",
+        "random",
+    }
+
+
+def test_a_cell_shared_by_presets_is_one_cell_in_both_experiments():
+    cells = sweep.expand(["delay", "radius"], "walled")
+    assert len(cells) == 120 + 50 - 10  # rd=20, rc=10, tau=5 for 5 teams x 2 scenarios
+    shared = [c for c in cells if len(c.experiments) == 2]
+    assert len(shared) == 10 and all(c.run.env.tau == 5 and c.run.env.rd == 20 for c in shared)
+    assert shared[0].axes["radius"]["radius"] == {"rd": 20, "rc": 10}
+    # radius rd=30 rc=15 is ratio's rc=15 (rd=30): 10 more
+    assert len(sweep.expand(["delay", "radius", "ratio"], "walled")) == 120 + 50 + 50 - 20
+
+
+def test_cell_ids_are_stable_and_ignore_where_it_runs():
+    a = sweep.expand(["delay"], "walled")
+    b = sweep.expand(["delay"], "walled", overrides=["run.torch_threads=1"])
+    assert [c.cell_id for c in a] == [c.cell_id for c in b]
+    assert len({c.cell_id for c in a}) == len(a)
+    c = sweep.expand(["delay"], "walled", train_episodes=50)
+    assert not {x.cell_id for x in a} & {x.cell_id for x in c}
+
+
+def test_quick_takes_the_ends_of_each_axis():
+    cells = sweep.expand(["delay"], "both", quick=True)
+    assert len(cells) == 2 * 2 * 2 * 2
+    assert {c.run.env.tau for c in cells} == {1, 10}
+    assert {c.run.train_episodes for c in cells} == {sweep.QUICK["train_episodes"]}
+
+
+def test_chunks_batch_one_shape_and_respect_max_runs():
+    cells = sweep.expand(["delay"], "walled")
+    chunks = sweep.chunks(cells, [0, 1, 2], max_runs=25)
+    assert sum(len(ch.members) for ch in chunks) == 360
+    for ch in chunks:
+        assert len(ch.members) <= 25
+        assert len({(c.run.env.n_pursuers, c.run.env.n_evaders) for c, _ in ch.members}) == 1
+    assert [ch.chunk_id for ch in chunks] == [
+        ch.chunk_id for ch in sweep.chunks(cells, [0, 1, 2], max_runs=25)
+    ]
+
+
+# -- bad input ------------------------------------------------------------------------
+def test_bad_preset_setting_backend_and_overrides(tmp_path):
+    with pytest.raises(ValueError, match="unknown preset 'nope'"):
+        sweep.expand(["nope"])
+    with pytest.raises(ValueError, match="unknown setting 'cave'"):
+        sweep.expand(["delay"], "cave")
+    with pytest.raises(ValueError, match="unknown backend 'slurm'"):
+        sweep.run_sweep(["delay"], tmp_path / "x", backend="slurm")
+    with pytest.raises(ValueError, match="the setting axis decides boundary"):
+        sweep.expand(["delay"], overrides=["env.boundary=wall"])
+    with pytest.raises(ValueError, match="varies it"):
+        sweep.expand(["delay"], overrides=["env.tau=3"])
+    with pytest.raises(SystemExit, match="unknown setting"):
+        cli_main(["sweep", "delay", "--setting", "cave", "--out", str(tmp_path / "y")])
+    assert not (tmp_path / "x").exists() and not (tmp_path / "y").exists()
+
+
+def test_a_bad_axis_field_is_refused(tmp_path):
+    path = tmp_path / "bad.toml"
+    path.write_text("[grid]\nwarp = [1, 2]\n")
+    with pytest.raises(ValueError, match="'warp' is not a field"):
+        sweep.expand([str(path)])
+
+
+# -- rows, resume, refusals -----------------------------------------------------------
+def test_rows_resume_and_a_different_grid_is_refused(tiny, tmp_path):
+    out = tmp_path / "sw"
+    first = sweep.run_sweep([tiny], out, setting="walled", progress=False)
+    assert first["new_rows"] == 4 and first["skipped"] == 0
+    rows = rows_of(out)
+    assert len(rows) == 4
+    row = next(iter(rows.values()))
+    assert row["setting"] == "walled" and row["experiments"] == ["delay"]
+    assert row["test"]["episodes"] == 3 and len(row["train"]["pursuer_reward"]) == 3
+    assert 0.0 <= row["test"]["success_rate"] <= 1.0
+    grid = json.loads((out / "grid.json").read_text())
+    assert set(grid["cells"]) == {r["cell_id"] for r in rows.values()}
+
+    # a killed sweep: two rows missing; a rerun trains only those, and rewrites nothing
+    names = sorted(rows)
+    for name in names[:2]:
+        (out / "rows" / name).unlink()
+    kept = {n: (out / "rows" / n).stat().st_mtime_ns for n in names[2:]}
+    again = sweep.run_sweep([tiny], out, setting="walled", progress=False)
+    assert again["new_rows"] == 2 and again["skipped"] == 2
+    assert {n: (out / "rows" / n).stat().st_mtime_ns for n in names[2:]} == kept
+    redone = rows_of(out)
+    for name in names[:2]:  # runs do not depend on their chunk's other runs
+        assert sweep.result_part(redone[name]) == sweep.result_part(rows[name])
+    assert sweep.run_sweep([tiny], out, setting="walled", progress=False)["new_rows"] == 0
+
+    # more seeds into the same folder extend it
+    more = sweep.run_sweep([tiny], out, seeds=2, setting="walled", progress=False)
+    assert more["new_rows"] == 4 and len(rows_of(out)) == 8
+
+    # another grid into the same folder: refused, nothing touched
+    before = {p.name: p.read_bytes() for p in (out / "rows").glob("*.json")}
+    with pytest.raises(ValueError, match="different grid"):
+        sweep.run_sweep([tiny], out, setting="both", progress=False)
+    with pytest.raises(SystemExit, match="different grid"):
+        cli_main(["sweep", tiny, "--setting", "walled", "--episodes", "2", "--out", str(out)])
+    assert {p.name: p.read_bytes() for p in (out / "rows").glob("*.json")} == before
+
+
+def test_a_chunk_killed_mid_training_resumes_from_its_checkpoint(tiny, tmp_path):
+    cells = sweep.expand([tiny], "walled")
+    ones = [c for c in cells if c.run.env.n_pursuers == 1]
+    (chunk,) = sweep.chunks(ones, [0])  # the 1-pursuer cells: one chunk
+    whole: list[dict] = []
+    sweep.train_chunk(chunk, set(), whole.append)
+
+    class Killed(Exception):
+        pass
+
+    seen = {"episodes": 0}
+
+    def kill_after_some(n):
+        seen["episodes"] += n
+        if seen["episodes"] >= 5:
+            raise Killed
+
+    ckpt = tmp_path / "ckpt.pt"
+    with pytest.raises(Killed):
+        sweep.train_chunk(chunk, set(), lambda r: None, kill_after_some, ckpt, 0.0)
+    assert ckpt.is_file()
+    resumed: list[dict] = []
+    sweep.train_chunk(chunk, set(), resumed.append, None, ckpt, 0.0)
+    assert not ckpt.exists()
+    key = lambda r: (r["cell_id"], r["seed"])  # noqa: E731
+    assert [sweep.result_part(r) for r in sorted(resumed, key=key)] == [
+        sweep.result_part(r) for r in sorted(whole, key=key)
+    ]
+
+
+def test_unreachable_ray_address_is_a_clear_error_and_loses_no_row(tiny, tmp_path):
+    out = tmp_path / "sw"
+    sweep.run_sweep([tiny], out, setting="walled", progress=False)
+    name = sorted(rows_of(out))[0]
+    (out / "rows" / name).unlink()
+    before = {p.name: p.read_bytes() for p in (out / "rows").glob("*.json")}
+    with pytest.raises(ValueError, match="cannot reach a Ray cluster at '127.0.0.1:9'"):
+        sweep.run_sweep(
+            [tiny], out, setting="walled", backend="ray", ray_address="127.0.0.1:9", progress=False
+        )
+    assert {p.name: p.read_bytes() for p in (out / "rows").glob("*.json")} == before
+
+
+@pytest.mark.slow
+def test_ray_backend_gives_the_local_rows(tiny, tmp_path):
+    pytest.importorskip("ray")
+    local = tmp_path / "local"
+    sweep.run_sweep([tiny], local, setting="walled", progress=False)
+    remote = tmp_path / "ray"
+    summary = sweep.run_sweep(
+        [tiny], remote, setting="walled", backend="ray", progress=False, max_runs=2
+    )
+    import ray
+
+    ray.shutdown()
+    assert summary["new_rows"] == 4
+    a, b = rows_of(local), rows_of(remote)
+    assert sorted(a) == sorted(b)
+    for name in a:
+        assert sweep.result_part(a[name]) == sweep.result_part(b[name])
+
+
+@pytest.mark.slow
+def test_quick_sweep_from_the_command_line(tmp_path, capsys):
+    out = tmp_path / "quick"
+    cli_main(["sweep", "delay", "--quick", "--setting", "walled", "--quiet", "--out", str(out)])
+    text = capsys.readouterr().out
+    assert "16 runs" not in text and "8 new rows" in text and "wall time" in text
+    assert len(rows_of(out)) == 8
+    shutil.rmtree(out / "rows")
+    with pytest.raises(SystemExit, match="no preset|unknown preset"):
+        cli_main(["sweep", "figs", "--out", str(out)])
