@@ -170,7 +170,7 @@ def _log_options(p: argparse.ArgumentParser, default: str) -> None:
         default=default,
         metavar="SPEC",
         help="episodes written as MCAP logs under OUT/logs/: comma-separated [train:|test:]"
-        "EPISODES, EPISODES = all, N, A-B or A-B/S (every S-th), per run, counted from 0; "
+        "EPISODES, EPISODES = all, all/S, N, A-B or A-B/S (every S-th), per run, from 0; "
         f"'none' logs nothing (default {default})",
     )
     p.add_argument(

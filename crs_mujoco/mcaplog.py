@@ -159,15 +159,28 @@ def _line(kind: int, points, rgba, thickness: float = 0.3, origin=(0, 0)) -> Lin
         pose=_pose(origin),
         thickness=thickness,
         scale_invariant=False,
-        points=[_point(p, 0.05) for p in points],
+        points=[p if isinstance(p, Point3) else _point(p, 0.05) for p in points],
         color=_color(rgba),
     )
 
 
 # -- messages -------------------------------------------------------------------------
-def scene_update(trace: EpisodeTrace, t: int, time_ns: int, trail: int) -> SceneUpdate:
-    """The `/scene` message of frame t."""
+def _trail_points(trace: EpisodeTrace) -> dict[tuple[str, int], list[Point3]]:
+    """Every agent's position at every frame as a Point3 (build once per trace)."""
+    out: dict[tuple[str, int], list[Point3]] = {}
+    for j in range(trace.config.n_pursuers):
+        out[("pursuer", j)] = [_point(f.pursuer_pos[j], 0.05) for f in trace.frames]
+    for k in range(trace.config.n_evaders):
+        out[("evader", k)] = [_point(f.evader_pos[k], 0.05) for f in trace.frames]
+    return out
+
+
+def scene_update(
+    trace: EpisodeTrace, t: int, time_ns: int, trail: int, trails: dict | None = None
+) -> SceneUpdate:
+    """The `/scene` message of frame t (`trails`: `_trail_points(trace)`, to reuse)."""
     cfg = trace.config
+    trails = trails if trails is not None else _trail_points(trace)
     frame = trace.frames[t]
     pursuers, evaders = agent_ids(cfg)
     stamp = _stamp(time_ns)
@@ -213,10 +226,7 @@ def scene_update(trace: EpisodeTrace, t: int, time_ns: int, trail: int) -> Scene
                     text=name,
                 )
             )
-            points = [
-                (f.pursuer_pos if role == "pursuer" else f.evader_pos)[j]
-                for f in trace.frames[lo : t + 1]
-            ]
+            points = trails[(role, j)][lo : t + 1]
             if len(points) >= 2:
                 agent.lines.append(_line(LinePrimitive.LINE_STRIP, points, (*rgba[:3], 0.5), 0.25))
             entities.append(agent)
@@ -550,10 +560,12 @@ class LogWriter:
         index = len(self.episodes)
         period_ns = round(control_period_s(trace.config) * 1e9)
         start = self.next_time_ns
+        trails = _trail_points(trace)
         for t in range(len(trace.frames)):
             now = start + t * period_ns
+            scene = scene_update(trace, t, now, self.trail, trails)
             self._put("/tf", transforms(trace, t, now).SerializeToString(), now)
-            self._put("/scene", scene_update(trace, t, now, self.trail).SerializeToString(), now)
+            self._put("/scene", scene.SerializeToString(), now)
             self._put("/metrics", json.dumps(metrics(trace, t, index)).encode(), now)
             for level, text in events(trace, t, index):
                 log = Log(timestamp=_stamp(now), level=level, message=text, name="crs_mujoco")
@@ -606,8 +618,6 @@ class LogWriter:
             ).encode(),
         )
         w.finish()
-        self._file.flush()
-        os.fsync(self._file.fileno())
         self._file.close()
         os.chmod(self._tmp, 0o644)
         os.replace(self._tmp, self.path)
@@ -959,8 +969,8 @@ class LogSelection:
     """Which episodes of which phase are logged (`--log-episodes`).
 
     Grammar: comma-separated items `[PHASE:]EPISODES`, PHASE `train` or `test` (default
-    `test`), EPISODES one of `all`, `N`, `A-B` (inclusive) or `A-B/S` (every S-th from
-    A); the whole spec may be `none`. Episode numbers count within the phase, per run,
+    `test`), EPISODES one of `all`, `all/S` (every S-th from 0), `N`, `A-B` (inclusive)
+    or `A-B/S` (every S-th from A); the whole spec may be `none`. Episode numbers count within the phase, per run,
     from 0. `runs` (None: every run) restricts the runs (their index in the trainer).
     Example: `train:0-999/100,test:0-4`.
     """
@@ -1010,19 +1020,19 @@ class LogSelection:
 
 
 def _parse_range(item: str, text: str) -> tuple[int, int, int]:
-    allowed = "expected all, N, A-B or A-B/S with integers A <= B and S >= 1"
-    if text == "all":
-        return 0, -1, 1
+    allowed = "expected all, all/S, N, A-B or A-B/S with integers 0 <= A <= B and S >= 1"
     body, _, stride_text = text.partition("/")
     try:
         stride = int(stride_text) if stride_text else 1
-        if "-" in body:
+        if body == "all":
+            a, b = 0, -1
+        elif "-" in body:
             a, b = (int(x) for x in body.split("-", 1))
         else:
             a = b = int(body)
     except ValueError:
         raise ValueError(f"--log-episodes item {item!r} is invalid: {allowed}") from None
-    if a < 0 or b < a or stride < 1:
+    if a < 0 or (b < a and body != "all") or stride < 1:
         raise ValueError(f"--log-episodes item {item!r} is invalid: {allowed}")
     return a, b, stride
 

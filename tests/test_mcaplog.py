@@ -407,6 +407,7 @@ def test_one_team_size_per_file(played, tmp_path):
         ("train:2-4", "train", [2, 3, 4]),
         ("train:0-9/4", "train", [0, 4, 8]),
         ("train:all", "train", list(range(12))),
+        ("train:all/5", "train", [0, 5, 10]),
         ("none", "test", []),
         ("train:1,test:0-1", "test", [0, 1]),
     ],
@@ -415,7 +416,7 @@ def test_log_selection_picks_exactly_the_episodes_it_names(spec, phase, wanted):
     sel = LogSelection.parse(spec)
     assert [e for e in range(12) if sel.wants(phase, 0, e)] == wanted
     other = "train" if phase == "test" else "test"
-    if spec in ("3", "test:0", "train:2-4", "train:0-9/4", "train:all"):
+    if spec in ("3", "test:0", "train:2-4", "train:0-9/4", "train:all", "train:all/5"):
         assert not any(sel.wants(other, 0, e) for e in range(12))
 
 
@@ -423,10 +424,11 @@ def test_log_selection_picks_exactly_the_episodes_it_names(spec, phase, wanted):
     "spec, message",
     [
         ("eval:0", "phase 'eval'"),
-        ("test:x", "expected all, N, A-B"),
-        ("test:5-2", "expected all, N, A-B"),
-        ("train:0-9/0", "expected all, N, A-B"),
-        ("-1", "expected all, N, A-B"),
+        ("test:x", "expected all, all/S, N, A-B"),
+        ("test:5-2", "expected all, all/S, N, A-B"),
+        ("train:0-9/0", "expected all, all/S, N, A-B"),
+        ("train:all/0", "expected all, all/S, N, A-B"),
+        ("-1", "expected all, all/S, N, A-B"),
     ],
 )
 def test_bad_log_selection_names_the_item(spec, message):
