@@ -15,7 +15,9 @@ def load(name: str):
     return module
 
 
-@pytest.mark.parametrize("name", ["env_throughput", "train_throughput", "learning_checks"])
+@pytest.mark.parametrize(
+    "name", ["env_throughput", "train_throughput", "learning_checks", "log_throughput"]
+)
 def test_benchmark_scripts_are_importable(name):
     module = load(name)
     assert callable(module.main)
@@ -31,3 +33,11 @@ def test_the_shared_helpers_format_figures_and_verdicts():
     assert common.fmt_rate(None) == "n/a" and common.fmt_rate(1234.4) == "1,234"
     assert [common.verdict(x) for x in (True, False, None)] == ["PASS", "FAIL", "SKIP"]
     assert "ncalls" in common.profile_top(lambda: sum(range(1000)))
+
+
+def test_log_benchmark_times_the_logging_inside_a_training_run(tmp_path):
+    bench = load("log_throughput")
+    out = bench.train_once(1, "train:all", tmp_path)
+    assert out["files"] == bench.RUNS and out["logged_steps"] == out["env_steps"]
+    assert 0 < out["logging_seconds"] < out["seconds"]
+    assert bench.train_once(1, "none", tmp_path / "none")["logging_seconds"] == 0
