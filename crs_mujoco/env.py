@@ -37,6 +37,8 @@ OBS_LOW, OBS_HIGH = -1.0, 2.0
 """Bounds of the observation Box: positions / arena size stay within (-1, 2) (a body
 leaves at most two cells outside), regime flags within [0, 1]."""
 TERMS = ("reward/shaping", "reward/boundary", "reward/capture")
+RENDER_SIZE = (480, 480)
+"""(width, height) in pixels of `render()`'s frames."""
 
 
 class PursuitEnv(ParallelEnv):
@@ -55,6 +57,9 @@ class PursuitEnv(ParallelEnv):
         self.possible_agents = agent_names(self.config)
         self.agents: list[str] = []
         self._renderer = None
+        self._render_frames: list = []
+        """Frames of this episode rendered so far (the trails), the latest last."""
+        self._render_episode = -1
 
     @functools.cache
     def observation_space(self, agent: str) -> spaces.Dict:
@@ -178,19 +183,35 @@ class PursuitEnv(ParallelEnv):
         return pos.reshape(-1).astype(np.float32)
 
     def render(self):
+        """The current state from the arena's top camera, (480, 480, 3) uint8, or None.
+
+        Drawn by `render.TraceRenderer`, the renderer of the videos, with the same
+        overlays (rc / rd rings, links by regime, stale markers, captures). The trails
+        show the frames rendered earlier in this episode, so render every step for
+        full trails.
+        """
         if self.render_mode is None:
             return None
-        if self._renderer is None:
-            import mujoco
+        from crs_mujoco.render import TraceRenderer
+        from crs_mujoco.trace import frame_of, state_info
 
-            self._renderer = mujoco.Renderer(self.core.physics.model, 480, 480)
-        physics = self.core.physics
-        # qpos holds the current lattice positions; body poses follow from them.
-        physics.update_kinematics()
-        self._renderer.update_scene(physics.data, camera=physics.camera_name(0))
-        return self._renderer.render()
+        if self._renderer is None:
+            self._renderer = TraceRenderer(self.config, RENDER_SIZE[0], RENDER_SIZE[1])
+        state = self.core.state
+        frame = frame_of(state_info(state, self.core.obs), 0, state.evader_captured[0])
+        episode = int(self.core.episode[0])
+        frames = self._render_frames
+        if self._render_episode != episode or (frames and frames[-1].t > frame.t):
+            frames.clear()
+        elif frames and frames[-1].t == frame.t:
+            frames.pop()  # rendered twice in one step: keep the latest
+        self._render_episode = episode
+        frames.append(frame)
+        del frames[: -(self._renderer.trail + 1)]
+        return self._renderer.render(frame, frames[:-1])
 
     def close(self) -> None:
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
+        self._render_frames.clear()
