@@ -31,6 +31,7 @@ def _plt():
     import matplotlib
 
     matplotlib.use("Agg")
+    matplotlib.rcParams["svg.hashsalt"] = "crs-mujoco"  # SVG ids stable across rebuilds
     import matplotlib.pyplot as plt
 
     return plt

@@ -1,0 +1,270 @@
+"""Analysis: statistics, verdicts on synthetic data with known answers, tables, figures."""
+
+import json
+
+import numpy as np
+import pytest
+
+from analysis import aggregate, verdicts
+
+RNG = np.random.default_rng(0)
+
+
+def make_row(experiment, x_field, x, success, seed, team=(2, 1), scenario=1, setting="walled"):
+    env = {
+        "n_pursuers": team[0],
+        "n_evaders": team[1],
+        "scenario": scenario,
+        "max_steps": 150,
+        "rc": 10.0,
+        "rd": 20.0,
+        "tau": 5,
+        "r0": 100.0,
+    }
+    run = {"env": env, "pursuer_policy": "crs-dqn"}
+    if x_field in env:
+        env[x_field] = x
+    elif x_field:
+        run[x_field] = x
+    n = 500
+    steps = 150 - 100 * success
+    curve = list(np.linspace(-1, 1, 40) + RNG.normal(0, 0.1, 40))
+    return {
+        "cell_id": f"{experiment}-{setting}-{scenario}-{team}-{x}",
+        "seed": seed,
+        "setting": setting,
+        "experiments": [experiment],
+        "axes": {experiment: {"x": x}},
+        "run": run,
+        "test": {
+            "episodes": n,
+            "success_rate": success,
+            "mean_steps": steps,
+            "steps_sd": 30.0,
+            "exit_rate": 0.0,
+        },
+        "train": {"episodes": 40, "pursuer_reward": curve, "evader_reward": [-v for v in curve]},
+    }
+
+
+def curve_rows(experiment, x_field, xs, values, seeds=3, jitter=0.0, **kw):
+    rows = []
+    for x, v in zip(xs, values):
+        for s in range(seeds):
+            p = float(np.clip(v + RNG.normal(0, jitter), 0, 1))
+            rows.append(make_row(experiment, x_field, x, p, s, **kw))
+    return rows
+
+
+def boot(rows, replicates=1000):
+    pts = aggregate.points(rows)
+    aggregate.bootstrap(pts, replicates, np.random.default_rng(1))
+    return pts
+
+
+TAUS = list(range(1, 11))
+
+
+# -- statistics -----------------------------------------------------------------------
+def test_ranks_average_ties_and_spearman():
+    assert verdicts.ranks(np.array([3.0, 1.0, 3.0, 2.0])).tolist() == [3.5, 1.0, 3.5, 2.0]
+    x = np.arange(5)
+    assert verdicts.spearman(x, -x[None].astype(float))[0] == pytest.approx(-1.0)
+    assert verdicts.spearman(x, (x**3)[None].astype(float))[0] == pytest.approx(1.0)
+    assert np.isnan(verdicts.spearman(x, np.ones((1, 5)))[0])
+    assert verdicts.slope([0, 1, 2], np.array([[1.0, 3.0, 5.0]]))[0] == pytest.approx(2.0)
+
+
+def test_a_strictly_decreasing_curve_supports_the_delay_claim():
+    pts = boot(curve_rows("delay", "tau", TAUS, np.linspace(0.9, 0.1, 10)))
+    claim = verdicts.all_verdicts(pts)["delay_monotone"]
+    (panel,) = claim["panels"]
+    assert panel["rho"] == pytest.approx(-1.0)
+    assert panel["rho_ci95"][1] < 0 and panel["verdict"] == "supported"
+    assert claim["per_setting"]["walled"]["verdict"] == "supported"
+
+
+def test_flat_noisy_or_rising_curves_do_not_support_it():
+    flat = boot(curve_rows("delay", "tau", TAUS, [0.5] * 10, jitter=0.01))
+    assert verdicts.all_verdicts(flat)["delay_monotone"]["panels"][0]["verdict"] == "inconclusive"
+    zero = boot(curve_rows("delay", "tau", TAUS, [0.0] * 10))
+    panel = verdicts.all_verdicts(zero)["delay_monotone"]["panels"][0]
+    assert np.isnan(panel["rho"]) and panel["verdict"] == "inconclusive"
+    rising = boot(curve_rows("delay", "tau", TAUS, np.linspace(0.1, 0.9, 10)))
+    assert verdicts.all_verdicts(rising)["delay_monotone"]["panels"][0]["verdict"] == "contradicted"
+
+
+def test_more_pursuers_soften_delay_when_the_big_team_declines_less():
+    rows = curve_rows("delay", "tau", TAUS, np.linspace(0.9, 0.1, 10), team=(1, 1))
+    rows += curve_rows("delay", "tau", TAUS, np.linspace(0.95, 0.8, 10), team=(3, 1))
+    claim = verdicts.all_verdicts(boot(rows))["pursuers_soften_delay"]
+    (panel,) = claim["panels"]
+    assert panel["difference"] == pytest.approx(0.8 / 9 - 0.15 / 9, abs=1e-9)
+    assert panel["verdict"] == "supported"
+    rows = curve_rows("delay", "tau", TAUS, np.linspace(0.95, 0.8, 10), team=(1, 1))
+    rows += curve_rows("delay", "tau", TAUS, np.linspace(0.9, 0.1, 10), team=(3, 1))
+    claim = verdicts.all_verdicts(boot(rows))["pursuers_soften_delay"]
+    assert claim["panels"][0]["verdict"] == "contradicted"
+
+
+RD = [10, 20, 30, 40, 50]
+
+
+@pytest.mark.parametrize(
+    "values, verdict, peak",
+    [
+        ([0.2, 0.6, 0.9, 0.5, 0.1], "supported", 30),
+        ([0.1, 0.3, 0.5, 0.7, 0.9], "contradicted", None),
+        ([0.5, 0.5, 0.5, 0.5, 0.5], "inconclusive", None),
+    ],
+)
+def test_interior_radius_peak(values, verdict, peak):
+    pts = boot(curve_rows("radius", "rd", RD, values))
+    (panel,) = verdicts.all_verdicts(pts)["radius_interior_peak"]["panels"]
+    assert panel["verdict"] == verdict and panel["peak_x"] == peak
+
+
+@pytest.mark.parametrize(
+    "values, verdict",
+    [
+        ([0.2, 0.8, 0.3, 0.9, 0.9], "supported"),
+        ([0.1, 0.3, 0.5, 0.7, 0.9], "contradicted"),
+        ([0.9, 0.7, 0.5, 0.3, 0.1], "contradicted"),
+        ([0.5, 0.5, 0.5, 0.5, 0.5], "inconclusive"),
+    ],
+)
+def test_ratio_increase_decrease_increase(values, verdict):
+    pts = boot(curve_rows("ratio", "rc", [6, 10, 15, 20, 24], values))
+    (panel,) = verdicts.all_verdicts(pts)["ratio_up_down_up"]["panels"]
+    assert panel["verdict"] == verdict
+
+
+def test_combining_panels():
+    assert verdicts.combine(["supported", "supported", "inconclusive"]) == "supported"
+    assert verdicts.combine(["supported", "contradicted"]) == "mixed"
+    assert verdicts.combine(["contradicted", "inconclusive"]) == "contradicted"
+    assert verdicts.combine(["inconclusive", "inconclusive", "supported"]) == "inconclusive"
+
+
+def test_bootstrap_intervals_cover_the_estimate_and_shrink_with_episodes():
+    (p,) = boot([make_row("delay", "tau", 1, 0.5, s) for s in range(3)])
+    lo, hi = p.ci("success")
+    assert lo < 0.5 < hi and hi - lo < 0.15
+    slo, shi = p.ci("steps")
+    assert slo < p.steps < shi
+
+
+# -- the whole analysis ---------------------------------------------------------------
+def synthetic_sweep():
+    rows = []
+    for setting in ("literal", "walled"):
+        for scenario in (1, 2):
+            for team in ((1, 1), (2, 1), (2, 2), (3, 2)):
+                rows += curve_rows(
+                    "delay",
+                    "tau",
+                    TAUS,
+                    np.linspace(0.9, 0.3, 10),
+                    team=team,
+                    scenario=scenario,
+                    setting=setting,
+                    seeds=2,
+                )
+            rows += curve_rows(
+                "radius",
+                "rd",
+                RD,
+                [0.2, 0.6, 0.9, 0.5, 0.1],
+                scenario=scenario,
+                seeds=2,
+                setting=setting,
+            )
+            rows += curve_rows(
+                "ratio",
+                "rc",
+                [6, 10, 15, 20, 24],
+                [0.2, 0.8, 0.3, 0.9, 0.9],
+                scenario=scenario,
+                setting=setting,
+            )
+            rows += curve_rows(
+                "r0", "r0", [10, 50, 100], [0.5, 0.6, 0.7], scenario=scenario, setting=setting
+            )
+            rows += curve_rows(
+                "effectiveness",
+                None,
+                [None],
+                [0.5],
+                scenario=scenario,
+                team=(3, 2),
+                seeds=2,
+                setting=setting,
+            )
+            rows += curve_rows(
+                "baselines",
+                "pursuer_policy",
+                ["crs-dqn", "dqn", "random", "rule"],
+                [0.8, 0.4, 0.3, 0.9],
+                scenario=scenario,
+                setting=setting,
+            )
+    return rows
+
+
+def test_analyze_writes_table_verdicts_and_figures_and_rebuilds_from_its_rows(tmp_path):
+    src = tmp_path / "sweep.jsonl.gz"
+    rows = synthetic_sweep()
+    aggregate.write_rows(src, rows)
+    out = tmp_path / "out"
+    result = aggregate.analyze([src], out, replicates=300, seed=0)
+    assert result["rows"] == len(rows)
+    for name in ("rows.jsonl.gz", "table.csv", "table.md", "verdicts.json", "verdicts.md"):
+        assert (out / name).stat().st_size > 0
+    claims = json.loads((out / "verdicts.json").read_text())["claims"]
+    assert claims["delay_monotone"]["per_setting"]["walled"]["verdict"] == "supported"
+    assert claims["radius_interior_peak"]["per_setting"]["walled"]["verdict"] == "supported"
+    assert claims["ratio_up_down_up"]["per_setting"]["walled"]["verdict"] == "supported"
+    base = {
+        (r["setting"], r["scenario"], r["pursuer_policy"]): r for r in claims["baselines"]["rows"]
+    }
+    assert base[("walled", 1, "random")]["crs_dqn_is"] == "better"
+    assert base[("walled", 1, "rule")]["crs_dqn_is"] == "worse"
+    assert len(result["figures"]) == len(set(result["figures"]))
+    for stem in (
+        "fig05_r0_walled",
+        "fig08_effectiveness_walled",
+        "fig09_delay_walled",
+        "fig10_delay_literal",
+        "fig11_radius_walled",
+        "fig13_ratio_walled",
+        "baselines",
+    ):
+        for fmt in ("png", "svg"):
+            assert (out / "figures" / f"{stem}.{fmt}").stat().st_size > 1000
+    table = (out / "table.csv").read_text().splitlines()
+    assert len(table) == 1 + len(aggregate.points(rows))
+    assert "| scenario | team (P/E) | tau |" in (out / "table.md").read_text()
+    # figures and verdicts rebuild from the committed rows alone, identically
+    again = tmp_path / "again"
+    aggregate.main(
+        [str(out / "rows.jsonl.gz"), "--out", str(again), "--bootstrap", "300", "--no-figures"]
+    )
+    assert (again / "table.csv").read_text() == (out / "table.csv").read_text()
+    assert (again / "verdicts.md").read_text() == (out / "verdicts.md").read_text()
+    from analysis import figures
+
+    pts = aggregate.points(aggregate.load_rows([out / "rows.jsonl.gz"]))
+    aggregate.bootstrap(pts, 300, np.random.default_rng(0))
+    delay = [p for p in pts if p.experiment == "delay"]
+    figures.metric_panels(delay, again / "figures", "walled", "delay", bars=False)
+    assert (again / "figures" / "fig09_delay_walled.svg").read_bytes() == (
+        out / "figures" / "fig09_delay_walled.svg"
+    ).read_bytes()
+
+
+def test_missing_sources_are_clear_errors(tmp_path):
+    with pytest.raises(SystemExit, match="no such sweep folder"):
+        aggregate.main([str(tmp_path / "nothing"), "--out", str(tmp_path / "o")])
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(SystemExit, match="neither a sweep folder"):
+        aggregate.main([str(tmp_path / "empty"), "--out", str(tmp_path / "o")])
