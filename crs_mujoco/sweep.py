@@ -522,8 +522,13 @@ def run_sweep(
     max_runs: int = MAX_RUNS,
     checkpoint_minutes: float = 10.0,
     progress: bool = True,
+    shard: tuple[int, int] = (0, 1),
 ) -> dict:
-    """Expand, train and test every missing (cell, seed) of the grid into `out`; a summary."""
+    """Expand, train and test every missing (cell, seed) of the grid into `out`; a summary.
+
+    `shard=(i, n)` trains only the chunks whose index is i modulo n, so that n processes
+    (or machines sharing the folder) can split one grid; each writes its own rows.
+    """
     from tqdm.auto import tqdm
 
     if backend not in BACKENDS:
@@ -544,15 +549,20 @@ def run_sweep(
         if rows_dir.is_dir()
         else set()
     )
+    index, count = shard
+    if not (count >= 1 and 0 <= index < count):
+        raise ValueError(f"--shard {index}/{count} is invalid: expected I/N with 0 <= I < N")
     work = [
         ch
-        for ch in chunks(cells, seed_list, max_runs)
-        if any((c.cell_id, s) not in done for c, s in ch.members)
+        for i, ch in enumerate(chunks(cells, seed_list, max_runs))
+        if i % count == index and any((c.cell_id, s) not in done for c, s in ch.members)
     ]
     ray = _connect_ray(ray_address) if backend == "ray" and work else None
     write_json(out / "grid.json", {**grid, "provenance": provenance()})
     total_runs = len(cells) * len(seed_list)
     pending = [(c, s) for ch in work for c, s in ch.members if (c.cell_id, s) not in done]
+    if count > 1:
+        total_runs = len(done) + len(pending)  # this shard's view
     episodes = sum(c.run.train_episodes + c.run.test_episodes for c, _ in pending)
     bar = tqdm(total=episodes, unit="ep", disable=not progress, desc="sweep", smoothing=0.05)
     new_rows = []
@@ -674,6 +684,12 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         default=10.0,
         help="minutes between checkpoints of a chunk (local backend; default 10)",
     )
+    sw.add_argument(
+        "--shard",
+        default="0/1",
+        metavar="I/N",
+        help="train only chunks I, I+N, I+2N, ... (N processes splitting one grid; default 0/1)",
+    )
     sw.add_argument("--out", required=True, help="sweep folder (grid.json, rows/)")
     sw.add_argument("--quiet", action="store_true", help="no progress bar")
     sw.set_defaults(func=cmd_sweep)
@@ -682,6 +698,11 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 def cmd_sweep(args: argparse.Namespace) -> Path:
     try:
+        index, _, count = args.shard.partition("/")
+        try:
+            shard = (int(index), int(count))
+        except ValueError:
+            raise ValueError(f"--shard {args.shard!r} is invalid: expected I/N, e.g. 0/2") from None
         summary = run_sweep(
             args.presets,
             Path(args.out),
@@ -696,6 +717,7 @@ def cmd_sweep(args: argparse.Namespace) -> Path:
             max_runs=args.max_runs,
             checkpoint_minutes=args.checkpoint_minutes,
             progress=not args.quiet,
+            shard=shard,
         )
     except (TypeError, ValueError) as err:
         raise SystemExit(f"error: {err}") from None

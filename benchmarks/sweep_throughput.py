@@ -1,0 +1,186 @@
+"""Throughput of `crs-mujoco sweep` on the whole grid of one setting, and its projection.
+
+The grid is every cell of the paper's Figs. 5-14 (`crs_mujoco.sweep.ALL_PRESETS`) in
+one setting at one seed, with the paper's protocol (1000 training + 500 test episodes),
+cut into the sweep's own chunks (one Trainer each, grouped by team size). For every
+chunk the script measures a real slice:
+
+1. training: a Trainer of the chunk's runs is stepped until every run is past
+   `learning_starts` (the warm-up is timed too), then for `--seconds` of locksteps in
+   which every run steps its env and updates both sides;
+2. test: a Trainer of the same runs with `train_episodes = 0` is stepped for a fifth of
+   `--seconds` (ε = 0, no updates).
+
+env-steps/s = env steps of the runs still in their phase / seconds. The projection of
+the whole grid adds, per chunk, runs x 1000 x L_train / training rate + runs x 500 x
+L_test / test rate, for three episode lengths L: those seen in the timed windows (early,
+near-random episodes), those of a finished sweep's rows (`--lengths-from DIR`: trained
+episodes, if given), and `max_steps` (every episode to the end). A lockstep trainer also
+waits for its slowest run, which this projection ignores (it assumes the runs of a
+chunk have equal episode lengths).
+
+Run:  MUJOCO_GL=egl .venv/bin/python benchmarks/sweep_throughput.py [--setting walled]
+      [--seconds 20] [--lengths-from runs/results-walled] [--json PATH]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from bench_common import base_machine_info, fmt_rate, set_gl, verdict  # noqa: E402
+
+TRAIN_EPISODES = 1000
+TEST_EPISODES = 500
+TARGET_MINUTES = 40.0
+"""The whole grid of one setting at one seed, 1000 + 500 episodes per cell."""
+
+
+def _window(trainer, seconds: float, warm: bool) -> dict[str, Any]:
+    """Step `trainer` for `seconds` (after the warm-up if `warm`); steps, time, lengths."""
+    t0 = time.perf_counter()
+    if warm:  # until every run updates in every lockstep
+        need = trainer.run.dqn.learning_starts
+        while trainer.env_steps.min() < need and trainer.advance():
+            pass
+    else:  # past the env's construction (the model is compiled at the first step)
+        for _ in range(5):
+            trainer.advance()
+    warm_s = time.perf_counter() - t0
+    n_records = len(trainer.records)
+    steps = 0
+    t0 = time.perf_counter()
+    while time.perf_counter() - t0 < seconds:
+        active = int((trainer.done_count < trainer.target()).sum())
+        if not trainer.advance():
+            break
+        steps += active
+    wall = time.perf_counter() - t0
+    lengths = [r["length"] for r in trainer.records[n_records:]]
+    return {
+        "env_steps": steps,
+        "seconds": wall,
+        "rate": steps / wall if wall > 0 else float("nan"),
+        "episodes": len(lengths),
+        "mean_length": sum(lengths) / len(lengths) if lengths else None,
+        "warmup_s": warm_s,
+    }
+
+
+def lengths_from(folder: Path) -> tuple[float, float] | None:
+    rows = [json.loads(p.read_text()) for p in (folder / "rows").glob("*.json")]
+    if not rows:
+        return None
+    train = sum(r["env_steps"]["train"] for r in rows) / sum(r["train"]["episodes"] for r in rows)
+    test = sum(r["env_steps"]["test"] for r in rows) / sum(r["test"]["episodes"] for r in rows)
+    return train, test
+
+
+def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
+    args = parse_args(argv)
+    set_gl()
+    from crs_mujoco import sweep
+    from crs_mujoco.trainer import Trainer
+
+    cells = sweep.expand(list(sweep.ALL_PRESETS), args.setting)
+    chunks = sweep.chunks(cells, [0])
+    if args.chunks:
+        chunks = chunks[: args.chunks]
+    machine = base_machine_info()
+    print(f"machine: {machine}")
+    print(
+        f"grid: {len(cells)} cells ({args.setting}, seed 0, {TRAIN_EPISODES} + {TEST_EPISODES} "
+        f"episodes each) in {len(sweep.chunks(cells, [0]))} chunks; measuring {len(chunks)}"
+    )
+    results = []
+    for ch in chunks:
+        runs = [dataclasses.replace(c.run, torch_threads=args.threads) for c, _ in ch.members]
+        game = runs[0].game
+        train = _window(Trainer(runs), args.seconds, warm=True)
+        test_runs = [dataclasses.replace(r, train_episodes=0) for r in runs]
+        test = _window(Trainer(test_runs), args.seconds / 5, warm=False)
+        results.append(
+            {
+                "chunk": ch.chunk_id,
+                "runs": len(runs),
+                "team": f"{game.n_pursuers}P/{game.n_evaders}E",
+                "max_steps": max(r.env.max_steps for r in runs),
+                "train": train,
+                "test": test,
+            }
+        )
+        print(
+            f"chunk {ch.chunk_id} {game.n_pursuers}P/{game.n_evaders}E {len(runs):>3} runs: "
+            f"training {fmt_rate(train['rate'])} env-steps/s (warm-up {train['warmup_s']:.1f} s, "
+            f"mean length {train['mean_length'] or float('nan'):.1f}), "
+            f"test {fmt_rate(test['rate'])} env-steps/s"
+        )
+    real = lengths_from(Path(args.lengths_from)) if args.lengths_from else None
+    projections = {}
+    for name in ("window", "sweep rows", "max_steps"):
+        if name == "sweep rows" and real is None:
+            continue
+        total = 0.0
+        for r in results:
+            if name == "window":
+                lt = r["train"]["mean_length"] or r["max_steps"]
+                ls = r["test"]["mean_length"] or r["max_steps"]
+            elif name == "sweep rows":
+                lt, ls = real
+            else:
+                lt = ls = r["max_steps"]
+            total += r["runs"] * TRAIN_EPISODES * lt / r["train"]["rate"]
+            total += r["runs"] * TEST_EPISODES * ls / r["test"]["rate"]
+        measured = len(results) < len(sweep.chunks(cells, [0]))
+        projections[name] = {"minutes": total / 60, "partial": measured}
+    steps = sum(r["train"]["env_steps"] for r in results)
+    secs = sum(r["train"]["seconds"] for r in results)
+    data = {
+        "machine": machine,
+        "setting": args.setting,
+        "cells": len(cells),
+        "chunks": results,
+        "training_rate_overall": steps / secs if secs else None,
+        "lengths_from_rows": real,
+        "projection_minutes": projections,
+    }
+    print()
+    print("| episode lengths assumed | projected wall time of the grid |")
+    print("|---|---:|")
+    for name, p in projections.items():
+        note = " (measured chunks only)" if p["partial"] else ""
+        print(f"| {name} | {p['minutes']:.1f} min{note} |")
+    print(
+        f"\ntraining env-steps/s over the timed windows: {fmt_rate(data['training_rate_overall'])}"
+    )
+    for name, p in projections.items():
+        print(
+            f"target <= {TARGET_MINUTES:.0f} min with {name} lengths: "
+            f"{verdict(p['minutes'] <= TARGET_MINUTES)}"
+        )
+    if args.json:
+        Path(args.json).write_text(json.dumps(data, indent=2) + "\n")
+    return data
+
+
+def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--setting", default="walled", help="'literal' or 'walled' (default)")
+    ap.add_argument("--seconds", type=float, default=20.0, help="timed training seconds a chunk")
+    ap.add_argument("--chunks", type=int, default=0, help="measure only the first N chunks")
+    ap.add_argument("--threads", type=int, default=0, help="torch threads (0: the trainer's auto)")
+    ap.add_argument("--lengths-from", default=None, help="a finished sweep folder")
+    ap.add_argument("--json", default=None, help="also write the figures here")
+    return ap.parse_args(argv)
+
+
+if __name__ == "__main__":
+    main()
