@@ -5,7 +5,7 @@ set -uo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh || exit 1
 export MUJOCO_GL="${MUJOCO_GL:-egl}"
-.venv/bin/ruff check crs_mujoco tests benchmarks train || exit 1
+.venv/bin/ruff check crs_mujoco tests benchmarks train analysis || exit 1
 .venv/bin/python -m pytest -q "$@"
 rc=$?
 if [ "$rc" -eq 5 ]; then
