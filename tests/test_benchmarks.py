@@ -16,7 +16,8 @@ def load(name: str):
 
 
 @pytest.mark.parametrize(
-    "name", ["env_throughput", "train_throughput", "learning_checks", "log_throughput", "sweep_throughput"]
+    "name",
+    ["env_throughput", "train_throughput", "learning_checks", "log_throughput", "sweep_throughput"],
 )
 def test_benchmark_scripts_are_importable(name):
     module = load(name)
