@@ -130,7 +130,10 @@ def _x_of(experiment: str, row: dict):
     if name is None:
         return None
     run = row["run"]
-    return run["env"][name] if name in run["env"] else run[name]
+    value = run["env"][name] if name in run["env"] else run[name]
+    if isinstance(value, float) and value.is_integer():
+        return int(value)  # rd = 20.0 and rd = 20 are one point
+    return value
 
 
 def points(rows: Sequence[dict]) -> list[Point]:
