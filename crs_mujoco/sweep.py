@@ -638,7 +638,10 @@ def format_sweep_summary(summary: dict) -> str:
             f"{exp:<14}{setting:<8} {len(rates)} new rows, mean test success "
             f"{sum(rates) / len(rates):.3f}"
         )
-    lines.append(f"rows in        {summary['out']}/rows/ (python -m analysis {summary['out']})")
+    lines.append(
+        f"rows in       {summary['out']}/rows/; figures and verdicts: "
+        f"python -m analysis {summary['out']} --out {summary['out']}/analysis"
+    )
     return "\n".join(lines)
 
 
