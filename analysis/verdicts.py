@@ -26,6 +26,11 @@ figures: a setting, a start scenario and a team. Rules, per panel:
    counting differences whose interval contains 0 as either sign; otherwise
    inconclusive.
 
+The paper's companion statements on the mean steps are tested by the same rules on
+minus the mean steps (fewer steps is better): "steps rise with tau" is rule 1 on
+-steps (rho's interval below 0: steps rise), "steps are lowest at an interior radius"
+is rule 3 on -steps (values are then reported as minus the steps).
+
 A claim's verdict per setting sums its panels: supported when at least half of the
 panels are supported and none contradicted, contradicted when at least half are
 contradicted and none supported, otherwise mixed (some of each) or inconclusive. No
@@ -47,6 +52,8 @@ SUPPORTED, CONTRADICTED, INCONCLUSIVE, MIXED = "supported", "contradicted", "inc
 CLAIMS = {
     "delay_monotone": "success falls monotonically as tau grows (Figs. 9-10)",
     "pursuers_soften_delay": "more pursuers soften the effect of delay (Figs. 9-10)",
+    "delay_steps_rise": "mean steps rise as tau grows (Figs. 9-10)",
+    "radius_steps_valley": "mean steps are lowest at an interior radius (Figs. 11-12)",
     "radius_interior_peak": "success peaks at an interior radius, rc about 1/10-1/5 of the arena "
     "(Figs. 11-12)",
     "ratio_up_down_up": "success against rc / rd shows increase, decrease, increase (Figs. 13-14)",
@@ -197,8 +204,9 @@ def combine(verdicts: Sequence[str]) -> str:
     return INCONCLUSIVE
 
 
-def _curves(pts, experiment: str):
-    """{(setting, scenario, team): (x sorted, est (n,), reps (B, n))} for an experiment."""
+def _curves(pts, experiment: str, metric: str = "success"):
+    """{(setting, scenario, team): (x sorted, est (n,), reps (B, n))} for an experiment;
+    metric 'success', or 'neg_steps' (minus the mean steps: fewer steps is better)."""
     groups: dict[tuple, list] = {}
     for p in pts:
         if p.experiment == experiment:
@@ -207,8 +215,12 @@ def _curves(pts, experiment: str):
     for key, items in sorted(groups.items()):
         items.sort(key=lambda p: p.x)
         x = [p.x for p in items]
-        est = np.array([p.success for p in items])
-        reps = np.stack([p.success_reps for p in items], axis=1)
+        if metric == "success":
+            est = np.array([p.success for p in items])
+            reps = np.stack([p.success_reps for p in items], axis=1)
+        else:
+            est = -np.array([p.steps for p in items])
+            reps = -np.stack([p.steps_reps for p in items], axis=1)
         out[key] = (x, est, reps)
     return out
 
@@ -272,10 +284,16 @@ def all_verdicts(pts) -> dict:
             )
         if soft:
             out["pursuers_soften_delay"] = _claim("pursuers_soften_delay", soft)
+        steps = _curves(pts, "delay", "neg_steps")
+        panels = [_panel(k, **monotone_decrease(*v)) for k, v in steps.items()]
+        out["delay_steps_rise"] = _claim("delay_steps_rise", panels)
     radius = _curves(pts, "radius")
     if radius:
         panels = [_panel(k, **interior_peak(*v)) for k, v in radius.items() if len(v[0]) >= 3]
         out["radius_interior_peak"] = _claim("radius_interior_peak", panels)
+        steps = _curves(pts, "radius", "neg_steps")
+        panels = [_panel(k, **interior_peak(*v)) for k, v in steps.items() if len(v[0]) >= 3]
+        out["radius_steps_valley"] = _claim("radius_steps_valley", panels)
     ratio = _curves(pts, "ratio")
     if ratio:
         panels = [_panel(k, **up_down_up(*v)) for k, v in ratio.items() if len(v[0]) >= 4]
