@@ -7,7 +7,8 @@ Measured in one run (a shared 2-core machine drifts; the ratios side by side cou
    `--episodes` training episodes per run, timed from construction to the end of
    training, with no logger and with an `EpisodeLogger` (one MCAP file per episode,
    written as each episode ends) for a few selections: every 100th training episode
-   (`train:all/100`), every 10th (`train:all/10`), and every one (`train:all`). The
+   (`train:all/100`), every 10th (`train:all/10`), and every one (`train:all`); the
+   files are encoded and written by the logger's background process (its default). The
    runs are seeded, so each variant plays exactly the same episodes; repeats are
    interleaved and the median is reported. overhead = 1 - rate(logged) / rate(none).
 2. Write rate: `write_log` of recorded episodes (steps/s, all four topics) and bytes
@@ -157,6 +158,7 @@ def main(argv: list[str] | None = None) -> dict:
     results: dict = {"machine": info, "runs": RUNS, "episodes": episodes, "repeats": repeats}
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
+        train_once(2, "train:all", tmp / "warm-up")  # imports, first builds, the writer process
         timings: dict[str, list[dict]] = {s: [] for s in SELECTIONS}
         for r in range(repeats):
             for s in SELECTIONS:
@@ -232,8 +234,9 @@ def main(argv: list[str] | None = None) -> dict:
         )
     print(
         "\nslowdown: 1 - rate / rate without logging (separate runs, drifts with load); "
-        "logging time / rest: seconds inside the recorder and writer over the other seconds "
-        "of the same run (the cost itself; the targets use it)"
+        "logging time / rest: seconds the training process spends in the recorder, the "
+        "hand-over to the writer process and the final wait for it, over the other seconds "
+        "of the same run"
     )
     print("\n| game | frames written | frames/s | bytes per 1000 frames |")
     print("|---|---:|---:|---:|")

@@ -142,12 +142,6 @@ _CIRCLE = np.stack(
 )
 
 
-@functools.lru_cache(maxsize=64)
-def _ring(radius: float, rgba: tuple[float, ...]) -> LinePrimitive:
-    """A ring of `radius` around the origin (copied into each frame and moved)."""
-    return _line(LinePrimitive.LINE_LOOP, radius * _CIRCLE, rgba, 0.25)
-
-
 def _pose(xy: Sequence[float], z: float = 0.0) -> Pose:
     return Pose(position=Vector3(x=float(xy[0]), y=float(xy[1]), z=z), orientation=_IDENTITY)
 
@@ -175,123 +169,169 @@ def _trail_points(trace: EpisodeTrace) -> dict[tuple[str, int], list[Point3]]:
     return out
 
 
+class _SceneParts:
+    """Prebuilt pieces of the `/scene` entities of one config; a frame copies and moves them
+    (copying a built message is several times faster than building it field by field)."""
+
+    def __init__(self, cfg: EnvConfig) -> None:
+        self.pursuers, self.evaders = agent_ids(cfg)
+        L, W = cfg.arena_size
+        self.arena = SceneEntity(frame_id=WORLD, id="arena", frame_locked=False)
+        self.arena.lines.append(
+            _line(
+                LinePrimitive.LINE_LOOP,
+                [(0, 0), (L, 0), (L, W), (0, W)],
+                ARENA_RGBA[cfg.boundary],
+                1.0 if cfg.boundary == "wall" else 0.3,
+            )
+        )
+        self.arena.metadata.add(key="boundary", value=cfg.boundary)
+        self.agent: dict[tuple[str, int, bool], SceneEntity] = {}
+        self.trail: dict[str, LinePrimitive] = {}
+        for role, ids, rgba in (
+            ("pursuer", self.pursuers, PURSUER_RGBA),
+            ("evader", self.evaders, EVADER_RGBA),
+        ):
+            self.trail[role] = _line(LinePrimitive.LINE_STRIP, [], (*rgba[:3], 0.5), 0.25)
+            for j, name in enumerate(ids):
+                for in_play in (True, False):
+                    alpha = None if in_play else FADED_ALPHA
+                    agent = SceneEntity(frame_id=WORLD, id=name)
+                    agent.metadata.add(key="role", value=role)
+                    agent.metadata.add(key="in_play", value=str(in_play).lower())
+                    agent.spheres.append(
+                        SpherePrimitive(
+                            pose=_pose((0, 0), 0.5),
+                            size=Vector3(x=1.6, y=1.6, z=1.6),
+                            color=_color(rgba, alpha),
+                        )
+                    )
+                    agent.texts.append(
+                        TextPrimitive(
+                            pose=_pose((0, 0), 1.0),
+                            billboard=True,
+                            font_size=14.0,
+                            scale_invariant=True,
+                            color=_color(rgba, alpha),
+                            text=name,
+                        )
+                    )
+                    self.agent[(role, j, in_play)] = agent
+        self.sensor: list[SceneEntity] = []
+        for name in self.pursuers:
+            sensor = SceneEntity(frame_id=WORLD, id=f"{name}/sensor")
+            # Ring points are relative to the pursuer: the same bytes every frame, which
+            # zstd folds; only the pose moves.
+            for radius, rgba in ((cfg.rc, RC_RING_RGBA), (cfg.rd, RD_RING_RGBA)):
+                sensor.lines.append(_line(LinePrimitive.LINE_LOOP, radius * _CIRCLE, rgba, 0.25))
+            self.sensor.append(sensor)
+        self.link = {
+            regime: _line(
+                LinePrimitive.LINE_LIST,
+                [(0, 0), (0, 0)],
+                LINK_RGBA[regime],
+                0.35 if regime != MISSING else 0.15,
+            )
+            for regime in (FRESH, DELAYED, MISSING)
+        }
+        self.stale_marker = SpherePrimitive(
+            pose=_pose((0, 0), 0.3),
+            size=Vector3(x=1.0, y=1.0, z=1.0),
+            color=_color(LINK_RGBA[DELAYED], 0.6),
+        )
+        self.stale_line = _line(
+            LinePrimitive.LINE_LIST, [(0, 0), (0, 0)], (*LINK_RGBA[DELAYED][:3], 0.4), 0.12
+        )
+        self.capture = {}
+        for evader in self.evaders:
+            mark = SceneEntity(frame_id=WORLD, id=f"{evader}/capture")
+            mark.lines.append(
+                _line(
+                    LinePrimitive.LINE_LIST,
+                    [(-1.5, -1.5), (1.5, 1.5), (-1.5, 1.5), (1.5, -1.5)],
+                    CAPTURE_RGBA,
+                    0.4,
+                )
+            )
+            self.capture[evader] = mark
+
+
+@functools.lru_cache(maxsize=32)
+def _scene_parts(cfg: EnvConfig) -> _SceneParts:
+    return _SceneParts(cfg)
+
+
+def _move(position, xy, dx: float = 0.0) -> None:
+    position.x, position.y = float(xy[0]) + dx, float(xy[1]) + dx
+
+
+def _set_line(line: LinePrimitive, a, b) -> None:
+    _move(line.points[0], a)
+    _move(line.points[1], b)
+
+
 def scene_update(
     trace: EpisodeTrace, t: int, time_ns: int, trail: int, trails: dict | None = None
 ) -> SceneUpdate:
     """The `/scene` message of frame t (`trails`: `_trail_points(trace)`, to reuse)."""
     cfg = trace.config
+    parts = _scene_parts(cfg)
     trails = trails if trails is not None else _trail_points(trace)
     frame = trace.frames[t]
-    pursuers, evaders = agent_ids(cfg)
     stamp = _stamp(time_ns)
-    entities = []
+    scene = SceneUpdate()
+    entities = scene.entities
 
-    L, W = cfg.arena_size
-    arena = SceneEntity(timestamp=stamp, frame_id=WORLD, id="arena", frame_locked=False)
-    arena.lines.append(
-        _line(
-            LinePrimitive.LINE_LOOP,
-            [(0, 0), (L, 0), (L, W), (0, W)],
-            ARENA_RGBA[cfg.boundary],
-            1.0 if cfg.boundary == "wall" else 0.3,
-        )
-    )
-    arena.metadata.add(key="boundary", value=cfg.boundary)
-    entities.append(arena)
+    def add(template: SceneEntity) -> SceneEntity:
+        entity = entities.add()
+        entity.CopyFrom(template)
+        entity.timestamp.CopyFrom(stamp)
+        return entity
 
+    add(parts.arena)
     lo = max(0, t - trail)
-    for role, ids, pos, in_play, rgba in (
-        ("pursuer", pursuers, frame.pursuer_pos, frame.pursuer_in_play, PURSUER_RGBA),
-        ("evader", evaders, frame.evader_pos, frame.evader_in_play, EVADER_RGBA),
+    for role, ids, pos, in_play in (
+        ("pursuer", parts.pursuers, frame.pursuer_pos, frame.pursuer_in_play),
+        ("evader", parts.evaders, frame.evader_pos, frame.evader_in_play),
     ):
-        for j, name in enumerate(ids):
-            alpha = None if in_play[j] else FADED_ALPHA
-            agent = SceneEntity(timestamp=stamp, frame_id=WORLD, id=name)
-            agent.metadata.add(key="role", value=role)
-            agent.metadata.add(key="in_play", value=str(bool(in_play[j])).lower())
-            agent.spheres.append(
-                SpherePrimitive(
-                    pose=_pose(pos[j], 0.5),
-                    size=Vector3(x=1.6, y=1.6, z=1.6),
-                    color=_color(rgba, alpha),
-                )
-            )
-            agent.texts.append(
-                TextPrimitive(
-                    pose=_pose((pos[j][0] + 1.2, pos[j][1] + 1.2), 1.0),
-                    billboard=True,
-                    font_size=14.0,
-                    scale_invariant=True,
-                    color=_color(rgba, alpha),
-                    text=name,
-                )
-            )
-            points = trails[(role, j)][lo : t + 1]
-            if len(points) >= 2:
-                agent.lines.append(_line(LinePrimitive.LINE_STRIP, points, (*rgba[:3], 0.5), 0.25))
-            entities.append(agent)
+        for j in range(len(ids)):
+            agent = add(parts.agent[(role, j, bool(in_play[j]))])
+            _move(agent.spheres[0].pose.position, pos[j])
+            _move(agent.texts[0].pose.position, pos[j], 1.2)
+            if t > lo:
+                line = agent.lines.add()
+                line.CopyFrom(parts.trail[role])
+                line.points.extend(trails[(role, j)][lo : t + 1])
 
-    for i, name in enumerate(pursuers):
+    for i in range(len(parts.pursuers)):
         if not frame.pursuer_in_play[i]:
             continue
-        sensor = SceneEntity(timestamp=stamp, frame_id=WORLD, id=f"{name}/sensor")
+        sensor = add(parts.sensor[i])
         centre = frame.pursuer_pos[i]
-        for radius, rgba in ((cfg.rc, RC_RING_RGBA), (cfg.rd, RD_RING_RGBA)):
-            # Points relative to the pursuer: the same bytes every frame, which zstd folds.
-            ring = sensor.lines.add()
-            ring.CopyFrom(_ring(float(radius), rgba))
-            ring.pose.position.x, ring.pose.position.y = float(centre[0]), float(centre[1])
-        for k, evader in enumerate(evaders):
+        for ring in sensor.lines:
+            _move(ring.pose.position, centre)
+        for k, evader in enumerate(parts.evaders):
             if not frame.evader_in_play[k]:
                 continue
             regime = int(frame.regime[i, k])
-            sensor.lines.append(
-                _line(
-                    LinePrimitive.LINE_LIST,
-                    [centre, frame.evader_pos[k]],
-                    LINK_RGBA[regime],
-                    0.35 if regime != MISSING else 0.15,
-                )
-            )
+            link = sensor.lines.add()
+            link.CopyFrom(parts.link[regime])
+            _set_line(link, centre, frame.evader_pos[k])
             sensor.metadata.add(key=f"regime/{evader}", value=REGIME_NAMES[regime])
             if regime == DELAYED:
                 stale = frame.perceived_pos[i, k]
-                sensor.spheres.append(
-                    SpherePrimitive(
-                        pose=_pose(stale, 0.3),
-                        size=Vector3(x=1.0, y=1.0, z=1.0),
-                        color=_color(LINK_RGBA[DELAYED], 0.6),
-                    )
-                )
-                sensor.lines.append(
-                    _line(
-                        LinePrimitive.LINE_LIST,
-                        [stale, frame.evader_pos[k]],
-                        (*LINK_RGBA[DELAYED][:3], 0.4),
-                        0.12,
-                    )
-                )
-        entities.append(sensor)
+                marker = sensor.spheres.add()
+                marker.CopyFrom(parts.stale_marker)
+                _move(marker.pose.position, stale)
+                line = sensor.lines.add()
+                line.CopyFrom(parts.stale_line)
+                _set_line(line, stale, frame.evader_pos[k])
 
-    for k, evader in enumerate(evaders):
+    for k, evader in enumerate(parts.evaders):
         if frame.evader_captured[k]:
-            x, y = frame.evader_pos[k]
-            mark = SceneEntity(timestamp=stamp, frame_id=WORLD, id=f"{evader}/capture")
-            mark.lines.append(
-                _line(
-                    LinePrimitive.LINE_LIST,
-                    [
-                        (x - 1.5, y - 1.5),
-                        (x + 1.5, y + 1.5),
-                        (x - 1.5, y + 1.5),
-                        (x + 1.5, y - 1.5),
-                    ],
-                    CAPTURE_RGBA,
-                    0.4,
-                )
-            )
-            entities.append(mark)
-    return SceneUpdate(entities=entities)
+            mark = add(parts.capture[evader])
+            _move(mark.lines[0].pose.position, frame.evader_pos[k])
+    return scene
 
 
 def transforms(trace: EpisodeTrace, t: int, time_ns: int) -> FrameTransforms:
@@ -1037,6 +1077,55 @@ def _parse_range(item: str, text: str) -> tuple[int, int, int]:
     return a, b, stride
 
 
+_WRITERS: dict[str, LogWriter] = {}
+"""Open log files of the process that writes them (the background writer, or this one)."""
+
+
+def _write_task(
+    path: str,
+    name: str,
+    labels: dict,
+    provenance: dict,
+    trail: int,
+    trace: EpisodeTrace | None,
+    close: bool,
+) -> dict | None:
+    """Add `trace` to the log file `name` (opened on first use); close it when asked.
+
+    Returns the closed file's index entry, or None while it stays open.
+    """
+    writer = _WRITERS.get(name)
+    if writer is None:
+        writer = _WRITERS[name] = LogWriter(Path(path), labels, provenance, trail)
+    try:
+        if trace is not None:
+            writer.add(trace)
+        if not close:
+            return None
+        _WRITERS.pop(name)
+        closed = writer.close()
+    except BaseException:
+        _WRITERS.pop(name, None)
+        writer.abort()
+        raise
+    return {
+        "file": name,
+        "path": str(closed),
+        "phase": labels.get("phase"),
+        "episodes": [
+            {
+                **{k: e["labels"].get(k) for k in ("run", "cell", "seed")},
+                "episode": e["episode"],
+                "steps": e["steps"],
+                "outcome": e["outcome"],
+                "start_time_ns": e["start_time_ns"],
+                "end_time_ns": e["end_time_ns"],
+            }
+            for e in writer.episodes
+        ],
+    }
+
+
 class EpisodeLogger:
     """Logs the selected episodes of a `Trainer` into `folder` as MCAP files.
 
@@ -1044,10 +1133,16 @@ class EpisodeLogger:
     written as soon as the episode ends, so a killed training keeps every episode
     logged before the kill; a resumed training rewrites identical files. Layout `batch`:
     one file per phase, `PHASE.mcap`, holding that phase's logged episodes of every run
-    in the order they ended, written when the phase ends (a phase killed before its
+    in the order they ended, finished when the phase ends (a phase killed before its
     end leaves no batch file). `index.json` lists every file with its episodes (run,
     cell, seed, episode, steps, outcome, time range) and is rewritten atomically after
     each file.
+
+    With `background=True` (the default) the files are encoded and written by one
+    worker process, so that building the messages (pure Python, about half a
+    millisecond a frame) runs beside the training instead of inside its locksteps; the
+    training process only records the episode and hands it over. `close()` waits for
+    the writer. A worker error surfaces at the next hand-over or at `close()`.
     """
 
     def __init__(
@@ -1058,6 +1153,7 @@ class EpisodeLogger:
         labels: dict[str, Any] | None = None,
         provenance: dict[str, Any] | None = None,
         trail: int = 20,
+        background: bool = True,
     ) -> None:
         if layout not in LAYOUTS:
             raise ValueError(f"log layout {layout!r} is invalid: expected one of {LAYOUTS}")
@@ -1067,6 +1163,7 @@ class EpisodeLogger:
         self.labels = dict(labels or {})
         self.provenance = dict(provenance or {})
         self.trail = trail
+        self.background = background
         self.index_path = self.folder / "index.json"
         self.index: dict[str, dict] = {}
         if self.index_path.is_file():
@@ -1075,7 +1172,9 @@ class EpisodeLogger:
                 self.index = {entry["file"]: entry for entry in previous.get("files", [])}
             except (json.JSONDecodeError, KeyError, TypeError):
                 self.index = {}
-        self._batch: dict[str, LogWriter] = {}
+        self._open_batches: dict[str, set[tuple[int, int]]] = {}
+        self._pool = None
+        self._pending: list = []
         self.trainer = None
         self.written: list[Path] = []
 
@@ -1107,57 +1206,62 @@ class EpisodeLogger:
         phase = trace.labels["phase"]
         if self.layout == "episode":
             name = f"{phase}/run{trace.labels['run']:03d}-ep{trace.episode:06d}.mcap"
-            writer = LogWriter(
-                self.folder / name, {**self.labels, "phase": phase}, self.provenance, self.trail
-            )
-            try:
-                writer.add(trace)
-            except BaseException:
-                writer.abort()
-                raise
-            self._closed(name, writer)
+            self._submit(name, phase, trace, close=True)
         else:
-            writer = self._batch.get(phase)
-            if writer is None:
-                writer = self._batch[phase] = LogWriter(
-                    self.folder / f"{phase}.mcap",
-                    {**self.labels, "phase": phase},
-                    self.provenance,
-                    self.trail,
-                )
-            writer.add(trace)
-            if self._phase_over(phase):
-                self._closed(f"{phase}.mcap", self._batch.pop(phase))
+            logged = self._open_batches.setdefault(phase, set())
+            logged.add((trace.labels["run"], trace.episode))
+            over = self._phase_over(phase, logged)
+            if over:
+                del self._open_batches[phase]
+            self._submit(f"{phase}.mcap", phase, trace, close=over)
 
-    def _phase_over(self, phase: str) -> bool:
+    def _phase_over(self, phase: str, logged: set[tuple[int, int]]) -> bool:
         """Every selected episode of the phase has been logged."""
         t = self.trainer
         target = t.run.train_episodes if phase == "train" else t.run.test_episodes
-        logged = {(e["labels"]["run"], e["episode"]) for e in self._batch[phase].episodes}
-        for run in range(t.K):
-            for ep in range(target):
-                if self.selection.wants(phase, run, ep) and (run, ep) not in logged:
-                    return False
-        return True
+        return all(
+            (run, ep) in logged
+            for run in range(t.K)
+            for ep in range(target)
+            if self.selection.wants(phase, run, ep)
+        )
 
-    def _closed(self, name: str, writer: LogWriter) -> None:
-        path = writer.close()
-        self.written.append(path)
-        self.index[name] = {
-            "file": name,
-            "phase": writer.labels.get("phase"),
-            "episodes": [
-                {
-                    **{k: e["labels"].get(k) for k in ("run", "cell", "seed")},
-                    "episode": e["episode"],
-                    "steps": e["steps"],
-                    "outcome": e["outcome"],
-                    "start_time_ns": e["start_time_ns"],
-                    "end_time_ns": e["end_time_ns"],
-                }
-                for e in writer.episodes
-            ],
-        }
+    def _submit(self, name: str, phase: str, trace: EpisodeTrace | None, close: bool) -> None:
+        args = (
+            str(self.folder / name),
+            name,
+            {**self.labels, "phase": phase},
+            self.provenance,
+            self.trail,
+            trace,
+            close,
+        )
+        if not self.background:
+            self._closed(_write_task(*args))
+            return
+        if self._pool is None:
+            import multiprocessing
+            from concurrent.futures import ProcessPoolExecutor
+
+            # spawn: a fresh interpreter, never a fork of a process running torch threads
+            self._pool = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn"))
+        self._pending.append(self._pool.submit(_write_task, *args))
+        self._collect(wait=False)
+
+    def _collect(self, wait: bool) -> None:
+        still = []
+        for future in self._pending:
+            if wait or future.done():
+                self._closed(future.result())
+            else:
+                still.append(future)
+        self._pending = still
+
+    def _closed(self, entry: dict | None) -> None:
+        if entry is None:
+            return
+        self.written.append(Path(entry.pop("path")))
+        self.index[entry["file"]] = entry
         from crs_mujoco.records import write_json
 
         write_json(
@@ -1173,10 +1277,14 @@ class EpisodeLogger:
         )
 
     def close(self) -> None:
-        """Write any batch file still open (its phase ended early or the run stopped)."""
-        for phase, writer in list(self._batch.items()):
-            if writer.episodes:
-                self._closed(f"{phase}.mcap", writer)
-            else:
-                writer.abort()
-        self._batch.clear()
+        """Finish any batch file still open and wait for every file to be written."""
+        for phase in list(self._open_batches):
+            self._submit(f"{phase}.mcap", phase, None, close=True)
+        self._open_batches.clear()
+        try:
+            if self._pool is not None:
+                self._collect(wait=True)
+        finally:
+            if self._pool is not None:
+                self._pool.shutdown(wait=True, cancel_futures=True)
+                self._pool = None

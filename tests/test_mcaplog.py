@@ -553,3 +553,34 @@ def test_replay_of_a_broken_file_is_a_clear_error(tmp_path):
 
 def test_outcome_names_are_logged_as_core_names(log_path):
     assert {e["outcome"] for e in read_log(log_path).episodes} <= set(core.OUTCOME_NAMES)
+
+
+def test_background_writer_writes_the_same_bytes_as_writing_in_process(tmp_path):
+    from crs_mujoco.dqn import DQNConfig
+    from crs_mujoco.mcaplog import EpisodeLogger
+    from crs_mujoco.trainer import RunConfig, Trainer
+
+    run = RunConfig(
+        env=CONFIG,
+        dqn=DQNConfig(hidden=(8,), batch_size=8, buffer_size=100, learning_starts=10),
+        evader_policy="rule",
+        train_episodes=3,
+        test_episodes=2,
+        seeds=(0, 1),
+    )
+    written = {}
+    for background in (False, True):
+        folder = tmp_path / str(background)
+        trainer = Trainer(run)
+        logger = EpisodeLogger(
+            folder, LogSelection.parse("train:1-2,test:all"), "batch", background=background
+        )
+        logger.attach(trainer)
+        while trainer.advance():
+            pass
+        logger.close()
+        written[background] = {p.name: p.read_bytes() for p in sorted(folder.glob("*.mcap"))}
+        index = json.loads((folder / "index.json").read_text())
+        assert [f["file"] for f in index["files"]] == ["test.mcap", "train.mcap"]
+        assert len(index["files"][1]["episodes"]) == 4
+    assert written[True] == written[False]
