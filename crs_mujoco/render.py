@@ -81,10 +81,13 @@ TRAIL_PX = 3.0
 MARKER_PX = 5.0
 """Half-size of the stale-position square and of the capture cross."""
 LABEL_INSET_PX = 6.0
-LABEL_HEIGHT_PX = 14.0
+LABEL_HEIGHT_PX = 22.0
 """Where the caption (time, rc, rd, tau, captures) sits: its baseline below the top-left corner."""
-RING_SEGMENTS = 72
-"""Straight segments per ring."""
+RING_SEGMENTS = 40
+"""Straight segments per ring (at rd = 30 cells in a 100-cell arena, a chord strays 0.4 px
+from the circle; every segment is one draw call, the main cost of the overlays)."""
+TRAIL_RUN = 4
+"""Steps one straight trail segment may span (longer ones fade in visible bands)."""
 RD_DASH = 2
 """The rd ring draws every RD_DASH-th segment (dashed); the rc ring is solid."""
 
@@ -223,6 +226,27 @@ def select_gl_backend() -> str:
 
 
 # -- frames ---------------------------------------------------------------------------
+def _straight_runs(points: np.ndarray, longest: int) -> list[tuple[int, int]]:
+    """Split a track (T, 2) into runs (a, b), a < b, each of at most `longest` steps in one
+    direction (steps that stay put join any run), so that a straight stretch is one geom.
+    """
+    runs: list[tuple[int, int]] = []
+    start, heading = 0, None
+    for s in range(len(points) - 1):
+        dx, dy = (int(v) for v in points[s + 1] - points[s])
+        if dx == 0 and dy == 0:
+            continue
+        g = math.gcd(dx, dy)
+        step = (dx // g, dy // g)
+        if heading is not None and (step != heading or s - start >= longest):
+            runs.append((start, s))
+            start = s
+        heading = step
+    if heading is not None:
+        runs.append((start, len(points) - 1))
+    return runs
+
+
 def _circle(segments: int) -> np.ndarray:
     """(segments + 1, 2) unit circle points, the first repeated at the end."""
     a = np.linspace(0.0, 2.0 * math.pi, segments + 1)
@@ -269,13 +293,22 @@ class TraceRenderer:
 
     width, height: pixels (at most the MJCF's offscreen buffer, `models/arena.xml`).
     trail: positions of history each agent's trail shows.
+    samples: multisamples per pixel (anti-aliasing); None keeps the model's (MuJoCo's
+    default, 4); 0 renders about twice as fast on llvmpipe, with jagged lines.
     """
 
     def __init__(
-        self, config: EnvConfig, width: int = 480, height: int = 480, trail: int = 20
+        self,
+        config: EnvConfig,
+        width: int = 480,
+        height: int = 480,
+        trail: int = 20,
+        samples: int | None = None,
     ) -> None:
         if trail < 0:
             raise ValueError(f"trail={trail!r} is invalid: expected an integer >= 0")
+        if samples is not None and samples < 0:
+            raise ValueError(f"samples={samples!r} is invalid: expected None or an integer >= 0")
         backend = select_gl_backend()
         self.config = config
         self.width, self.height = int(width), int(height)
@@ -286,6 +319,8 @@ class TraceRenderer:
         prefix = self.camera.removesuffix(TOP_CAMERA)  # the env's name prefix in the model
         _apply_arena_visual(model, config)
         _floor_as_box(model, f"{prefix}floor")
+        if samples is not None:
+            model.vis.quality.offsamples = int(samples)
         try:
             self.renderer = mujoco.Renderer(model, self.height, self.width)
         except ValueError:
@@ -387,9 +422,9 @@ class TraceRenderer:
             alphas = np.linspace(*TRAIL_ALPHA, n_seg) if n_seg > 1 else [TRAIL_ALPHA[1]]
             for j in range(track.shape[1]):
                 colour = agent_rgba[j].copy()
-                for s in range(n_seg):
-                    colour[3] = alphas[s]
-                    self._segment(track[s, j], track[s + 1, j], "trail", colour, TRAIL_PX)
+                for a, b in _straight_runs(track[:, j], TRAIL_RUN):
+                    colour[3] = alphas[b - 1]
+                    self._segment(track[a, j], track[b, j], "trail", colour, TRAIL_PX)
         # Links coloured by regime; a DELAYED link also marks the stale perceived cell.
         perceived = frame.perceived_pos.astype(np.float64) + self._origin
         for i in np.flatnonzero(frame.pursuer_in_play):
