@@ -61,12 +61,14 @@ REGIME_RGBA: dict[str, RGBA] = {
 """Link colour per sensor regime (keys `sensor.REGIME_NAMES`); the MCAP scene uses the same."""
 PALETTE: dict[str, RGBA] = {
     **REGIME_RGBA,
-    "rc_ring": (0.70, 0.20, 0.62, 0.9),
-    "rd_ring": (0.38, 0.38, 0.46, 0.8),
+    "rc_ring": (*REGIME_RGBA["fresh"][:3], 0.9),
+    "rd_ring": (*REGIME_RGBA["delayed"][:3], 0.8),
     "capture": (0.85, 0.62, 0.00, 1.0),
 }
-"""Every overlay colour, RGBA in 0..1. Agents keep their MJCF colours (`models/*.xml`).
-Nothing here is strongly blue or strongly red, so those hues mark the agents alone."""
+"""Every overlay colour, RGBA in 0..1. A ring has the colour of the regime of an evader
+just inside it (rc: fresh, rd: delayed; the rd ring is dashed). Agents keep their MJCF
+colours (`models/*.xml`); nothing here is strongly blue or strongly red, so those hues
+mark the agents alone."""
 TRAIL_ALPHA = (0.05, 0.30)
 """Alpha of a trail's oldest and newest segment (faint: the disc marks the agent)."""
 OUT_OF_PLAY_ALPHA = 0.35
