@@ -123,6 +123,17 @@ def test_trails_show_where_an_agent_was(renderer):
     assert diff.max() > 20
 
 
+def test_a_trail_is_cut_into_straight_runs_of_bounded_length():
+    runs = render_mod._straight_runs
+    track = np.array(
+        [[0, 0], [1, 0], [2, 0], [2, 0], [3, 0], [4, 1], [5, 2], [6, 3], [7, 4], [8, 5]]
+    )
+    # East 3 steps (a hover inside), then north-east, split after 4 steps.
+    assert runs(track, 4) == [(0, 4), (4, 8), (8, 9)]
+    assert runs(np.array([[0, 0], [2, 1], [4, 2], [5, 2]]), 9) == [(0, 2), (2, 3)]
+    assert runs(np.array([[3, 3], [3, 3]]), 4) == []
+
+
 def test_an_agent_out_of_play_is_faded(frames, renderer):
     img = frames[1].astype(int)
     (c0, r0), (c1, r1) = np.rint(renderer.pixel([E0, E1])).astype(int)
