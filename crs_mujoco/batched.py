@@ -221,19 +221,25 @@ class BatchedPursuit:
         """
         columns = {"entropy": entropy, "key": key, "episode": episode}
         for name, values in columns.items():
-            values = list(values)
-            if len(values) != self.num_envs or not all(
-                isinstance(v, numbers.Integral) and not isinstance(v, bool) and v >= 0
-                for v in values
-            ):
+            columns[name] = values = list(values)
+            if not self._per_env_ints(values):
                 raise ValueError(
                     f"reset_streams: {name} must be {self.num_envs} non-negative ints; got {values!r}"
                 )
-            columns[name] = values
         self.seed_entropy[:] = [int(v) for v in columns["entropy"]]
         self.seed_key = np.asarray(columns["key"], dtype=np.int64)
         self.episode = np.asarray(columns["episode"], dtype=np.int64)
         return self._start()
+
+    def _per_env_ints(self, values: list) -> bool:
+        """One non-negative integer per env."""
+        return len(values) == self.num_envs and all(
+            isinstance(v, numbers.Integral) and not isinstance(v, bool) and v >= 0 for v in values
+        )
+
+    def current_info(self) -> dict:
+        """The info dict of the current state, as `reset` returns it."""
+        return self._info_of(self.state, self.obs)
 
     def _start(self) -> tuple[Observation, dict]:
         self._state = self._fresh(np.arange(self.num_envs))
@@ -253,10 +259,7 @@ class BatchedPursuit:
             self.seed_key = np.arange(self.num_envs)
         else:
             seeds = list(seed)
-            if len(seeds) != self.num_envs or not all(
-                isinstance(s, numbers.Integral) and not isinstance(s, bool) and s >= 0
-                for s in seeds
-            ):
+            if not self._per_env_ints(seeds):
                 raise ValueError(
                     f"seed must be a non-negative int or {self.num_envs} non-negative ints; got {seed!r}"
                 )

@@ -193,12 +193,12 @@ class PursuitEnv(ParallelEnv):
         if self.render_mode is None:
             return None
         from crs_mujoco.render import TraceRenderer
-        from crs_mujoco.trace import frame_of, state_info
+        from crs_mujoco.trace import frame_of
 
         if self._renderer is None:
             self._renderer = TraceRenderer(self.config, RENDER_SIZE[0], RENDER_SIZE[1])
         state = self.core.state
-        frame = frame_of(state_info(state, self.core.obs), 0, state.evader_captured[0])
+        frame = frame_of(self.core.current_info(), 0, state.evader_captured[0])
         episode = int(self.core.episode[0])
         frames = self._render_frames
         if self._render_episode != episode or (frames and frames[-1].t > frame.t):

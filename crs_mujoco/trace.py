@@ -123,19 +123,6 @@ def frame_of(info: dict, b: int, evader_captured: np.ndarray) -> Frame:
     )
 
 
-def state_info(state: core.State, obs: core.Observation) -> dict:
-    """The frame fields of a state and its observation, as in a reset's info dict."""
-    return {
-        "t": state.t,
-        "pursuer_pos": state.pursuer_pos,
-        "evader_pos": state.evader_pos,
-        "pursuer_in_play": state.pursuer_in_play,
-        "evader_in_play": state.evader_in_play,
-        "regime": obs.perception.regime,
-        "perceived_pos": obs.perception.position,
-    }
-
-
 def step_of(
     info: dict,
     b: int,
@@ -211,7 +198,7 @@ class EpisodeRecorder:
     def start(self, env) -> None:
         """Open traces for the episodes the env's reset just began."""
         self.open.clear()
-        info = state_info(env.state, env.obs)
+        info = env.current_info()
         for b in range(env.num_envs):
             self._open(env, b, info)
 
@@ -238,7 +225,7 @@ class EpisodeRecorder:
                 else:
                     self.on_finish(done)
         if env.autoreset and info["done"].any():
-            fresh = state_info(env.state, env.obs)
+            fresh = env.current_info()
             for b in np.flatnonzero(info["done"]):
                 self._open(env, int(b), fresh)
 
