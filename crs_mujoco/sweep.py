@@ -375,19 +375,18 @@ def train_chunk(
     from crs_mujoco.trainer import Trainer
 
     start = time.perf_counter()
-    keys = [f"{c.cell_id}-s{s}" for c, s in chunk.members]
+    by_key = {f"{c.cell_id}-s{s}": (c, s) for c, s in chunk.members}
     state = None
+    members = [(c, s) for c, s in chunk.members if (c.cell_id, s) not in done]
     if checkpoint is not None and checkpoint.is_file():
         saved = torch.load(checkpoint, map_location="cpu", weights_only=False)
-        if saved.get("members") == keys:
+        # the checkpointed Trainer holds the runs that were pending when it started
+        if saved.get("members") and set(saved["members"]) <= set(by_key):
             state = saved["state"]
-    members = (
-        list(chunk.members)
-        if state is not None
-        else [(c, s) for c, s in chunk.members if (c.cell_id, s) not in done]
-    )
+            members = [by_key[k] for k in saved["members"]]
     if not members:
         return 0
+    keys = [f"{c.cell_id}-s{s}" for c, s in members]
     # one RunConfig per cell, holding the seeds of its runs in this chunk
     order: dict[str, list[int]] = {}
     by_id = {}

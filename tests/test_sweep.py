@@ -202,17 +202,23 @@ def test_a_chunk_killed_mid_training_resumes_from_its_checkpoint(tiny, tmp_path)
         if seen["episodes"] >= 5:
             raise Killed
 
-    ckpt = tmp_path / "ckpt.pt"
-    with pytest.raises(Killed):
-        sweep.train_chunk(chunk, set(), lambda r: None, kill_after_some, ckpt, 0.0)
-    assert ckpt.is_file()
-    resumed: list[dict] = []
-    sweep.train_chunk(chunk, set(), resumed.append, None, ckpt, 0.0)
-    assert not ckpt.exists()
     key = lambda r: (r["cell_id"], r["seed"])  # noqa: E731
-    assert [sweep.result_part(r) for r in sorted(resumed, key=key)] == [
-        sweep.result_part(r) for r in sorted(whole, key=key)
-    ]
+    for done in (set(), {key(whole[0])}):  # a fresh chunk; a chunk with one run done before
+        ckpt = tmp_path / f"ckpt{len(done)}.pt"
+        with pytest.raises(Killed):
+            seen["episodes"] = 0
+            sweep.train_chunk(chunk, done, lambda r: None, kill_after_some, ckpt, 0.0)
+        assert ckpt.is_file()
+        resumed: list[dict] = []
+        counted = []
+        sweep.train_chunk(chunk, done, resumed.append, counted.append, ckpt, 0.0)
+        assert not ckpt.exists()
+        runs = len(chunk.members) - len(done)
+        assert 0 < sum(counted) < runs * 6  # it went on from the checkpoint
+        expected = [r for r in whole if key(r) not in done]
+        assert [sweep.result_part(r) for r in sorted(resumed, key=key)] == [
+            sweep.result_part(r) for r in sorted(expected, key=key)
+        ]
 
 
 def test_unreachable_ray_address_is_a_clear_error_and_loses_no_row(tiny, tmp_path):
