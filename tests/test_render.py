@@ -299,3 +299,13 @@ def test_the_probe_reports_success_or_the_reason_in_one_line():
     assert render_mod._probe("egl") is None  # this machine renders through EGL (llvmpipe)
     reason = render_mod._probe("no-such-backend")
     assert "invalid value" in reason and "\n" not in reason
+
+
+def test_a_context_that_cannot_be_created_is_a_clear_error(monkeypatch):
+    def no_context(*args, **kwargs):
+        raise Exception("eglInitialize failed")  # what a broken driver raises, roughly
+
+    monkeypatch.setattr(render_mod.mujoco, "Renderer", no_context)
+    with pytest.raises(RuntimeError, match="could not create an offscreen egl GL context") as err:
+        TraceRenderer(EnvConfig(arena_size=(10, 10)))
+    assert "eglInitialize failed" in str(err.value) and "libegl1" in str(err.value)
