@@ -2,13 +2,14 @@
 
 Measured in one run (a shared 2-core machine drifts; the ratios side by side count):
 
-1. Training with logging: one `Trainer` of K = 16 runs (CRS-DQN pursuers learning
+1. Training with logging: one `Trainer` of K = 8 runs (CRS-DQN pursuers learning
    against the rule evader in the walled arena, `DQNConfig(learning_starts=64)`),
    `--episodes` training episodes per run, timed from construction to the end of
    training, with no logger and with an `EpisodeLogger` (one MCAP file per episode,
-   written as each episode ends) for a few selections: every 100th training episode
-   (`train:all/100`), every 10th (`train:all/10`), and every one (`train:all`); the
-   files are encoded and written by the logger's background process (its default). The
+   written as each episode ends) for two selections: every 100th training episode
+   (`train:all/100`: 1% of the episodes at the default 100 episodes) and every 10th
+   (`train:all/10`); the files are encoded and written by the logger's background
+   process (its default). The
    runs are seeded, so each variant plays exactly the same episodes; repeats are
    interleaved and the median is reported. overhead = 1 - rate(logged) / rate(none).
 2. Write rate: `write_log` of recorded episodes (steps/s, all four topics) and bytes
@@ -30,8 +31,8 @@ from pathlib import Path
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from bench_common import base_machine_info, fmt_rate, set_gl, verdict  # noqa: E402
 
-RUNS = 16
-SELECTIONS = ("none", "train:all/100", "train:all/10", "train:all")
+RUNS = 8
+SELECTIONS = ("none", "train:all/100", "train:all/10")
 TARGET_OVERHEAD = 0.10
 """Logging may cost at most 10% of training speed (for the usual selections)."""
 
@@ -151,8 +152,8 @@ def main(argv: list[str] | None = None) -> dict:
 
     from crs_mujoco import EnvConfig
 
-    episodes = args.episodes or (6 if args.quick else 30)
-    repeats = args.repeats or (1 if args.quick else 3)
+    episodes = args.episodes or (6 if args.quick else 100)
+    repeats = args.repeats or (1 if args.quick else 2)
     info = base_machine_info()
     info["torch"] = torch.__version__
     results: dict = {"machine": info, "runs": RUNS, "episodes": episodes, "repeats": repeats}

@@ -34,6 +34,7 @@ import functools
 import json
 import math
 import os
+import sys
 import tempfile
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
@@ -1126,6 +1127,100 @@ def _write_task(
     }
 
 
+def _serve() -> None:
+    """The writer process: `_write_task` argument tuples in on stdin, results out on stdout.
+
+    Every message is one pickle; a result is ("ok", entry) or ("error", text).
+    """
+    import pickle
+    import traceback
+
+    inbox, outbox = sys.stdin.buffer, sys.stdout.buffer
+    sys.stdout = sys.stderr  # anything printed must not corrupt the result stream
+    while True:
+        try:
+            args = pickle.load(inbox)
+        except EOFError:
+            break
+        try:
+            reply = ("ok", _write_task(*args))
+        except BaseException as err:  # reported to the training process, which raises
+            reply = ("error", f"{type(err).__name__}: {err}\n{traceback.format_exc()}")
+        pickle.dump(reply, outbox)
+        outbox.flush()
+    for writer in list(_WRITERS.values()):
+        writer.abort()
+
+
+class _BackgroundWriter:
+    """One writer process (`python -c ... _serve()`, a fresh interpreter: neither a fork of
+    a process running torch threads nor a re-import of the caller's main script), fed
+    through two threads so that the training thread never waits on the pipe."""
+
+    def __init__(self) -> None:
+        import queue
+        import subprocess
+        import threading
+
+        self.proc = subprocess.Popen(
+            [sys.executable, "-c", "from crs_mujoco.mcaplog import _serve; _serve()"],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+        )
+        self.outgoing: queue.Queue = queue.Queue()
+        self.replies: queue.Queue = queue.Queue()
+        self.sent = self.received = 0
+        self.sender = threading.Thread(target=self._send, daemon=True)
+        self.receiver = threading.Thread(target=self._receive, daemon=True)
+        self.sender.start()
+        self.receiver.start()
+
+    def _send(self) -> None:
+        while (data := self.outgoing.get()) is not None:
+            try:
+                self.proc.stdin.write(data)
+                self.proc.stdin.flush()
+            except (BrokenPipeError, OSError):
+                return
+        self.proc.stdin.close()
+
+    def _receive(self) -> None:
+        import pickle
+
+        while True:
+            try:
+                self.replies.put(pickle.load(self.proc.stdout))
+            except (EOFError, OSError, pickle.UnpicklingError):
+                self.replies.put(("error", "the log writer process ended unexpectedly"))
+                return
+
+    def submit(self, args: tuple) -> None:
+        import pickle
+
+        self.outgoing.put(pickle.dumps(args, protocol=pickle.HIGHEST_PROTOCOL))
+        self.sent += 1
+
+    def results(self, wait: bool) -> Iterator[dict | None]:
+        """Entries of the tasks finished so far (all of them when `wait`)."""
+        import queue
+
+        while self.received < self.sent:
+            try:
+                kind, value = self.replies.get(block=wait)
+            except queue.Empty:
+                return
+            self.received += 1
+            if kind == "error":
+                raise RuntimeError(f"writing an MCAP log failed: {value}")
+            yield value
+
+    def close(self) -> None:
+        self.outgoing.put(None)
+        self.sender.join()
+        self.proc.wait()
+        self.receiver.join(timeout=5)
+
+
 class EpisodeLogger:
     """Logs the selected episodes of a `Trainer` into `folder` as MCAP files.
 
@@ -1139,7 +1234,7 @@ class EpisodeLogger:
     each file.
 
     With `background=True` (the default) the files are encoded and written by one
-    worker process, so that building the messages (pure Python, about half a
+    writer process (started at the first logged episode), so that building the messages (pure Python, about half a
     millisecond a frame) runs beside the training instead of inside its locksteps; the
     training process only records the episode and hands it over. `close()` waits for
     the writer. A worker error surfaces at the next hand-over or at `close()`.
@@ -1173,8 +1268,7 @@ class EpisodeLogger:
             except (json.JSONDecodeError, KeyError, TypeError):
                 self.index = {}
         self._open_batches: dict[str, set[tuple[int, int]]] = {}
-        self._pool = None
-        self._pending: list = []
+        self._writer: _BackgroundWriter | None = None
         self.trainer = None
         self.written: list[Path] = []
 
@@ -1239,23 +1333,14 @@ class EpisodeLogger:
         if not self.background:
             self._closed(_write_task(*args))
             return
-        if self._pool is None:
-            import multiprocessing
-            from concurrent.futures import ProcessPoolExecutor
-
-            # spawn: a fresh interpreter, never a fork of a process running torch threads
-            self._pool = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn"))
-        self._pending.append(self._pool.submit(_write_task, *args))
+        if self._writer is None:
+            self._writer = _BackgroundWriter()
+        self._writer.submit(args)
         self._collect(wait=False)
 
     def _collect(self, wait: bool) -> None:
-        still = []
-        for future in self._pending:
-            if wait or future.done():
-                self._closed(future.result())
-            else:
-                still.append(future)
-        self._pending = still
+        for entry in self._writer.results(wait):
+            self._closed(entry)
 
     def _closed(self, entry: dict | None) -> None:
         if entry is None:
@@ -1281,10 +1366,10 @@ class EpisodeLogger:
         for phase in list(self._open_batches):
             self._submit(f"{phase}.mcap", phase, None, close=True)
         self._open_batches.clear()
+        if self._writer is None:
+            return
         try:
-            if self._pool is not None:
-                self._collect(wait=True)
+            self._collect(wait=True)
         finally:
-            if self._pool is not None:
-                self._pool.shutdown(wait=True, cancel_futures=True)
-                self._pool = None
+            self._writer.close()
+            self._writer = None
