@@ -87,7 +87,7 @@ LABEL_HEIGHT_PX = 22.0
 """Where the caption (time, rc, rd, tau, captures) sits: its baseline below the top-left corner."""
 RING_SEGMENTS = 40
 """Straight segments per ring (at rd = 30 cells in a 100-cell arena, a chord strays 0.4 px
-from the circle; every segment is one draw call, the main cost of the overlays)."""
+from the circle); every segment is one geom, drawn on its own, so fewer is faster."""
 TRAIL_RUN = 4
 """Steps one straight trail segment may span (longer ones fade in visible bands)."""
 RD_DASH = 2
