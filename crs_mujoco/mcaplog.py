@@ -62,6 +62,7 @@ from mcap_protobuf.schema import register_schema
 
 from crs_mujoco import core
 from crs_mujoco.config import EnvConfig
+from crs_mujoco.render import PALETTE, REGIME_RGBA
 from crs_mujoco.sensor import DELAYED, FRESH, MISSING, REGIME_NAMES
 from crs_mujoco.trace import TERM_NAMES, EpisodeTrace, Frame, Step
 
@@ -74,19 +75,15 @@ CHUNK_BYTES = 1 << 20
 RING_POINTS = 72
 """Points of the polygon drawn for an rc / rd ring."""
 
-# Colours (r, g, b, a), shared meaning with the video overlays.
+# Colours (r, g, b, a): the video overlays' palette, so a log and a video read alike.
 PURSUER_RGBA = (0.15, 0.40, 0.95, 1.0)
 EVADER_RGBA = (0.90, 0.20, 0.15, 1.0)
-RC_RING_RGBA = (0.15, 0.75, 0.30, 0.9)
-RD_RING_RGBA = (0.95, 0.60, 0.10, 0.9)
-LINK_RGBA = {
-    FRESH: (0.15, 0.75, 0.30, 1.0),
-    DELAYED: (0.95, 0.60, 0.10, 1.0),
-    MISSING: (0.55, 0.55, 0.55, 0.35),
-}
-"""Pursuer -> evader links by sensor regime."""
+RC_RING_RGBA = PALETTE["rc_ring"]
+RD_RING_RGBA = PALETTE["rd_ring"]
+LINK_RGBA = {code: REGIME_RGBA[name] for code, name in enumerate(REGIME_NAMES)}
+"""Pursuer -> evader links by sensor regime code (FRESH, DELAYED, MISSING)."""
 ARENA_RGBA = {"wall": (0.25, 0.25, 0.25, 1.0), "exit": (0.55, 0.55, 0.85, 1.0)}
-CAPTURE_RGBA = (0.0, 0.0, 0.0, 1.0)
+CAPTURE_RGBA = PALETTE["capture"]
 FADED_ALPHA = 0.25
 """Alpha of an agent out of play."""
 PHASE_SEPARATION_PERIODS = 1

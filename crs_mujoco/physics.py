@@ -279,12 +279,18 @@ def env_xml_header(child: mujoco.MjSpec) -> str:
         mujoco.mjtIntegrator.mjINT_IMPLICIT: "implicit",
         mujoco.mjtIntegrator.mjINT_IMPLICITFAST: "implicitfast",
     }[child.option.integrator]
-    g = " ".join(repr(float(v)) for v in child.option.gravity)
+    def vec(values) -> str:
+        return " ".join(repr(float(v)) for v in values)
+
+    light = child.visual.headlight
     return (
         f'<mujoco model="crs_pursuit_tiled"><option timestep="{child.option.timestep!r}" '
-        f'integrator="{integrator}" gravity="{g}"/>'
+        f'integrator="{integrator}" gravity="{vec(child.option.gravity)}"/>'
         f'<visual><global offwidth="{child.visual.global_.offwidth}" '
-        f'offheight="{child.visual.global_.offheight}"/></visual></mujoco>'
+        f'offheight="{child.visual.global_.offheight}"/>'
+        f'<quality shadowsize="{child.visual.quality.shadowsize}"/>'
+        f'<headlight ambient="{vec(light.ambient)}" diffuse="{vec(light.diffuse)}" '
+        f'specular="{vec(light.specular)}" active="{int(light.active)}"/></visual></mujoco>'
     )
 
 

@@ -17,7 +17,14 @@ def load(name: str):
 
 @pytest.mark.parametrize(
     "name",
-    ["env_throughput", "train_throughput", "learning_checks", "log_throughput", "sweep_throughput"],
+    [
+        "env_throughput",
+        "train_throughput",
+        "learning_checks",
+        "log_throughput",
+        "sweep_throughput",
+        "render_throughput",
+    ],
 )
 def test_benchmark_scripts_are_importable(name):
     module = load(name)
@@ -27,6 +34,7 @@ def test_benchmark_scripts_are_importable(name):
 def test_benchmark_options_parse():
     assert load("env_throughput").parse_args(["--quick", "--no-sisl"]).quick
     assert load("train_throughput").parse_args(["--threads", "1"]).threads == 1
+    assert load("render_throughput").parse_args(["--quick"]).quick
     assert load("sweep_throughput").parse_args(["--seconds", "3"]).seconds == 3.0
 
 

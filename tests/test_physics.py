@@ -15,6 +15,8 @@ from crs_mujoco.physics import (
     TOP_CAMERA,
     TiledPhysics,
     agent_names,
+    build_model,
+    env_spec,
     tile_origins,
 )
 
@@ -263,3 +265,21 @@ def test_grid_dynamics_disables_forces_and_contacts():
     for bit in ("mjDSBL_GRAVITY", "mjDSBL_CONTACT", "mjDSBL_ACTUATION", "mjDSBL_CONSTRAINT"):
         assert flags & int(getattr(mujoco.mjtDisableBit, bit))
     assert model.opt.integrator == mujoco.mjtIntegrator.mjINT_EULER
+
+
+def test_tiled_model_keeps_the_arena_visual_settings():
+    """The tiled model renders like the arena MJCF: its headlight and shadow settings."""
+    arena = env_spec(EnvConfig())
+    arena.compile()
+    model = build_model(EnvConfig(), 3)
+    light = arena.visual.headlight
+    np.testing.assert_array_equal(
+        model.vis.headlight.ambient, np.asarray(light.ambient, np.float32)
+    )
+    np.testing.assert_array_equal(
+        model.vis.headlight.diffuse, np.asarray(light.diffuse, np.float32)
+    )
+    np.testing.assert_array_equal(
+        model.vis.headlight.specular, np.asarray(light.specular, np.float32)
+    )
+    assert model.vis.quality.shadowsize == arena.visual.quality.shadowsize == 0
