@@ -153,7 +153,9 @@ def train(
     """
     out = Path(out)
     meta = {"run": run.to_dict(), **provenance}
-    logger = _logger(out / "logs", log, log_layout, {"run_dir": str(out)}, provenance)
+    logger = _logger(
+        out / "logs", log, log_layout, {"run_dir": str(out), "run": run.to_dict()}, provenance
+    )
     trainer = Trainer(run)
     ckpt = out / "checkpoint.pt"
     if (out / "config.json").is_file():
@@ -259,7 +261,9 @@ def evaluate(
         except RuntimeError as err:
             raise ValueError(f"{run_dir}'s {side} network does not fit its config: {err}") from None
     out = Path(out) if out is not None else run_dir / f"eval-{p}-vs-{e}"
-    logger = _logger(out / "logs", log, log_layout, {"run_dir": str(run_dir)}, provenance)
+    logger = _logger(
+        out / "logs", log, log_layout, {"run_dir": str(run_dir), "run": run.to_dict()}, provenance
+    )
     if logger is not None and recorder is not None:
         raise ValueError("evaluate: pass a recorder or a log selection, not both")
     if logger is not None:

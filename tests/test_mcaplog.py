@@ -493,6 +493,9 @@ def test_train_logs_the_selected_episodes_and_replay_verifies_them(tmp_path, cap
         )
         assert int(row["length"]) == ep["steps"]
         assert (row["outcome"]) == ep["outcome"]
+    meta = read_log(out / "logs" / "test" / "run001-ep000001.mcap").meta
+    assert meta["labels"]["run"]["seeds"] == [0, 1] and meta["labels"]["phase"] == "test"
+    assert meta["labels"]["run_dir"] == str(out) and "git_revision" in meta
     capsys.readouterr()
     assert main(["replay", str(out / "logs"), "--verify", "--json", str(tmp_path / "r.json")]) == 0
     text = capsys.readouterr().out
