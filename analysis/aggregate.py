@@ -158,8 +158,15 @@ def points(rows: Sequence[dict]) -> list[Point]:
         p.rows.sort(key=lambda r: r["seed"])
     return sorted(
         out.values(),
-        key=lambda p: (p.experiment, p.setting, p.scenario, p.n_evaders, p.n_pursuers, str(p.x)),
+        key=lambda p: (p.experiment, p.setting, p.scenario, p.n_evaders, p.n_pursuers, x_key(p.x)),
     )
+
+
+def x_key(x) -> tuple:
+    """Numbers in numeric order, then names (policies) in alphabetical order."""
+    if isinstance(x, (int, float)) and not isinstance(x, bool):
+        return (0, float(x), "")
+    return (1, 0.0, str(x))
 
 
 def bootstrap(pts: Sequence[Point], replicates: int, rng: np.random.Generator) -> None:
