@@ -29,8 +29,17 @@ PRESET_DIR = Path(__file__).resolve().parent.parent / "train"
 SECTIONS = {"env": EnvConfig, "dqn": DQNConfig, "run": RunConfig}
 
 
+def _is_grid(path: Path) -> bool:
+    try:
+        with path.open("rb") as f:
+            return "grid" in tomllib.load(f)
+    except (OSError, tomllib.TOMLDecodeError):
+        return False
+
+
 def preset_names() -> list[str]:
-    return sorted(p.stem for p in PRESET_DIR.glob("*.toml"))
+    """Training presets under `train/` (the files with a `[grid]` are sweep grids)."""
+    return sorted(p.stem for p in PRESET_DIR.glob("*.toml") if not _is_grid(p))
 
 
 def load_preset(name_or_path: str) -> dict[str, dict[str, Any]]:
@@ -47,6 +56,12 @@ def load_preset(name_or_path: str) -> dict[str, dict[str, Any]]:
             data = tomllib.load(f)
         except tomllib.TOMLDecodeError as err:
             raise ValueError(f"preset {path} is not valid TOML: {err}") from None
+    if "grid" in data:
+        raise ValueError(
+            f"preset {path} is an experiment grid (it has a [grid] section): run it with "
+            f"`crs-mujoco sweep {path.stem if path.parent == PRESET_DIR else path}`; "
+            f"training presets: {preset_names()}"
+        )
     unknown = sorted(set(data) - set(SECTIONS))
     if unknown:
         raise ValueError(

@@ -352,6 +352,12 @@ def test_shipped_presets_build():
     assert runs.build_run(runs.load_preset("paper")) == RunConfig()
 
 
+def test_a_sweep_grid_is_not_a_training_preset():
+    assert "delay" not in runs.preset_names()
+    with pytest.raises(ValueError, match="experiment grid .*crs-mujoco sweep delay"):
+        runs.load_preset("delay")
+
+
 def test_bad_input_through_the_command_line_prints_a_message_not_a_traceback(presets, tmp_path):
     env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
     for args, message in (
