@@ -157,9 +157,10 @@ def test_bootstrap_intervals_cover_the_estimate_and_shrink_with_episodes():
 # -- the whole analysis ---------------------------------------------------------------
 def synthetic_sweep():
     rows = []
-    for setting in ("literal", "walled"):
+    for setting in ("literal", "walled"):  # literal: one delay curve only (fewer figures)
         for scenario in (1, 2):
-            for team in ((1, 1), (2, 1), (2, 2), (3, 2)):
+            teams = ((1, 1), (2, 1), (2, 2), (3, 2)) if setting == "walled" else ((2, 2),)
+            for team in teams:
                 rows += curve_rows(
                     "delay",
                     "tau",
@@ -170,6 +171,8 @@ def synthetic_sweep():
                     setting=setting,
                     seeds=2,
                 )
+            if setting == "literal":
+                continue
             rows += curve_rows(
                 "radius",
                 "rd",
