@@ -76,8 +76,10 @@ RING_POINTS = 72
 """Points of the polygon drawn for an rc / rd ring."""
 
 # Colours (r, g, b, a): the video overlays' palette, so a log and a video read alike.
-PURSUER_RGBA = (0.15, 0.40, 0.95, 1.0)
-EVADER_RGBA = (0.90, 0.20, 0.15, 1.0)
+# Agents keep their MJCF colours (`models/pursuer.xml`, `models/evader.xml`).
+MIN_SPHERE_CELLS = 1.6
+"""Smallest diameter an agent's sphere is drawn with (the MJCF's 0.8-cell bodies are
+hard to see at the scale of a 100-cell arena)."""
 RC_RING_RGBA = PALETTE["rc_ring"]
 RD_RING_RGBA = PALETTE["rd_ring"]
 LINK_RGBA = {code: REGIME_RGBA[name] for code, name in enumerate(REGIME_NAMES)}
@@ -186,12 +188,12 @@ class _SceneParts:
         self.arena.metadata.add(key="boundary", value=cfg.boundary)
         self.agent: dict[tuple[str, int, bool], SceneEntity] = {}
         self.trail: dict[str, LinePrimitive] = {}
-        for role, ids, rgba in (
-            ("pursuer", self.pursuers, PURSUER_RGBA),
-            ("evader", self.evaders, EVADER_RGBA),
-        ):
+        looks = _agent_looks(cfg)
+        for role, ids in (("pursuer", self.pursuers), ("evader", self.evaders)):
+            rgba = looks[ids[0]][0]
             self.trail[role] = _line(LinePrimitive.LINE_STRIP, [], (*rgba[:3], 0.5), 0.25)
             for j, name in enumerate(ids):
+                rgba, diameter = looks[name]
                 for in_play in (True, False):
                     alpha = None if in_play else FADED_ALPHA
                     agent = SceneEntity(frame_id=WORLD, id=name)
@@ -200,7 +202,7 @@ class _SceneParts:
                     agent.spheres.append(
                         SpherePrimitive(
                             pose=_pose((0, 0), 0.5),
-                            size=Vector3(x=1.6, y=1.6, z=1.6),
+                            size=Vector3(x=diameter, y=diameter, z=diameter),
                             color=_color(rgba, alpha),
                         )
                     )
@@ -252,6 +254,20 @@ class _SceneParts:
                 )
             )
             self.capture[evader] = mark
+
+
+@functools.lru_cache(maxsize=32)
+def _agent_looks(cfg: EnvConfig) -> dict[str, tuple[tuple[float, ...], float]]:
+    """Agent id -> (MJCF rgba of its sphere, drawn diameter in cells)."""
+    from crs_mujoco.physics import agent_names, env_spec
+
+    model = env_spec(cfg).compile()
+    out = {}
+    for name in agent_names(cfg):
+        geom = model.geom(f"{name}/sphere")
+        diameter = max(2 * float(geom.size[0]), MIN_SPHERE_CELLS)
+        out[name] = (tuple(float(c) for c in geom.rgba), diameter)
+    return out
 
 
 @functools.lru_cache(maxsize=32)

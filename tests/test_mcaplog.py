@@ -587,3 +587,16 @@ def test_background_writer_writes_the_same_bytes_as_writing_in_process(tmp_path)
         assert [f["file"] for f in index["files"]] == ["test.mcap", "train.mcap"]
         assert len(index["files"][1]["episodes"]) == 4
     assert written[True] == written[False]
+
+
+def test_scene_agents_take_the_mjcf_colours(log_path):
+    from crs_mujoco.physics import env_spec
+
+    model = env_spec(CONFIG).compile()
+    with log_path.open("rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        _, _, _, scene = next(reader.iter_decoded_messages(topics=["/scene"]))
+    entities = {e.id: e for e in scene.entities}
+    for name in ("pursuer_0", "evader_1"):
+        c = entities[name].spheres[0].color
+        assert (c.r, c.g, c.b, c.a) == pytest.approx(tuple(model.geom(f"{name}/sphere").rgba))
