@@ -105,11 +105,19 @@ def _read_source(source: Path) -> list[dict]:
 
 
 def load_rows(sources: Iterable[Path]) -> list[dict]:
-    """Rows of every source; a (cell, seed) found twice is kept once (the first)."""
+    """Rows of every source; a (cell, seed) found twice is kept once (the first), in the
+    experiments of both (two sweeps whose grids share a configuration, e.g. the baselines'
+    CRS-DQN cell and the delay grid's tau = 5)."""
     seen: dict[tuple[str, int], dict] = {}
     for src in sources:
         for row in _read_source(src):
-            seen.setdefault((row["cell_id"], row["seed"]), row)
+            key = (row["cell_id"], row["seed"])
+            if key not in seen:
+                seen[key] = row
+                continue
+            first = seen[key]
+            first["axes"] = {**row["axes"], **first["axes"]}
+            first["experiments"] = sorted(set(first["experiments"]) | set(row["experiments"]))
     return [seen[k] for k in sorted(seen)]
 
 

@@ -62,22 +62,14 @@ CLAIMS = {
 
 # -- statistics on (B, n) replicate matrices ------------------------------------------
 def ranks(y: np.ndarray) -> np.ndarray:
-    """Ranks along the last axis, ties getting their average rank (1-based)."""
+    """Ranks along the last axis, ties getting their average rank (1-based).
+
+    rank_i = #{j: y_j < y_i} + (#{j: y_j == y_i} + 1) / 2, by broadcasting (curves are short).
+    """
     y = np.asarray(y, dtype=np.float64)
-    order = np.argsort(y, axis=-1, kind="stable")
-    r = np.empty_like(y)
-    n = y.shape[-1]
-    np.put_along_axis(r, order, np.arange(1, n + 1, dtype=np.float64) * np.ones_like(y), -1)
-    # average the ranks of ties
-    out = r.copy()
-    flat_y = y.reshape(-1, n)
-    flat_r = out.reshape(-1, n)
-    for i in range(flat_y.shape[0]):
-        vals, inv, counts = np.unique(flat_y[i], return_inverse=True, return_counts=True)
-        if len(vals) < n:
-            sums = np.bincount(inv, weights=flat_r[i])
-            flat_r[i] = (sums / counts)[inv]
-    return flat_r.reshape(y.shape)
+    less = (y[..., :, None] > y[..., None, :]).sum(-1)
+    equal = (y[..., :, None] == y[..., None, :]).sum(-1)
+    return less + (equal + 1) / 2.0
 
 
 def spearman(x: Sequence[float], y: np.ndarray) -> np.ndarray:
