@@ -8,7 +8,9 @@ figures: a setting, a start scenario and a team. Rules, per panel:
 1. "Success falls as tau grows" (Figs. 9-10): Spearman's rank correlation rho of tau
    and the success rate. supported: the interval of rho lies below 0; contradicted:
    above 0; otherwise inconclusive (also when success is the same at every tau, where
-   rho is undefined in more than half of the replicates).
+   rho is undefined in more than half of the replicates). The pooled version applies
+   the same rule to the mean of rho over every panel of a setting (a weaker, average
+   statement: success tends to fall with tau across teams and scenarios).
 2. "More pursuers soften the effect of delay" (Figs. 9-10): per scenario and evader
    count, the least-squares slope of success on tau for the largest team minus that of
    the smallest. supported: the interval of the difference lies above 0 (the larger
@@ -52,7 +54,9 @@ SUPPORTED, CONTRADICTED, INCONCLUSIVE, MIXED = "supported", "contradicted", "inc
 CLAIMS = {
     "delay_monotone": "success falls monotonically as tau grows (Figs. 9-10)",
     "pursuers_soften_delay": "more pursuers soften the effect of delay (Figs. 9-10)",
+    "delay_monotone_pooled": "success falls as tau grows, pooled: mean rho over all panels",
     "delay_steps_rise": "mean steps rise as tau grows (Figs. 9-10)",
+    "delay_steps_rise_pooled": "mean steps rise as tau grows, pooled: mean rho over all panels",
     "radius_steps_valley": "mean steps are lowest at an interior radius (Figs. 11-12)",
     "radius_interior_peak": "success peaks at an interior radius, rc about 1/10-1/5 of the arena "
     "(Figs. 11-12)",
@@ -238,26 +242,44 @@ def _claim(name: str, panels: list[dict], extra: dict | None = None) -> dict:
     return {"claim": CLAIMS[name], "per_setting": per_setting, "panels": panels, **(extra or {})}
 
 
+def pooled_rho(curves: dict) -> list[dict]:
+    """Rule 1 on the mean of the panels' rho, one 'panel' per setting (all its teams and
+    scenarios); panels where the metric is constant (rho undefined) are left out."""
+    out = []
+    for setting in sorted({k[0] for k in curves}):
+        keys = [k for k in curves if k[0] == setting]
+        x = curves[keys[0]][0]
+        if not all(curves[k][0] == x for k in keys):
+            continue
+        with np.errstate(invalid="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            reps = np.nanmean(np.stack([spearman(x, curves[k][2]) for k in keys]), 0)
+            est = float(np.nanmean([spearman(x, curves[k][1][None])[0] for k in keys]))
+        ci = interval(reps)
+        verdict = {-1: SUPPORTED, 1: CONTRADICTED, 0: INCONCLUSIVE}[sign_of(ci)]
+        if np.isnan(est):
+            verdict = INCONCLUSIVE
+        out.append(
+            {
+                "setting": setting,
+                "scenario": "all",
+                "team": f"mean of {len(keys)} panels",
+                "rho": est,
+                "rho_ci95": ci,
+                "verdict": verdict,
+            }
+        )
+    return out
+
+
 def all_verdicts(pts) -> dict:
     out: dict[str, dict] = {}
     delay = _curves(pts, "delay")
     if delay:
         panels = [_panel(k, **monotone_decrease(*v)) for k, v in delay.items()]
-        extra = {}
-        for setting in sorted({k[0] for k in delay}):
-            keys = [k for k in delay if k[0] == setting]
-            x = delay[keys[0]][0]
-            if all(delay[k][0] == x for k in keys):
-                # panels where success is constant (rho undefined) are left out of the mean
-                with np.errstate(invalid="ignore"), warnings.catch_warnings():
-                    warnings.simplefilter("ignore", RuntimeWarning)
-                    mean_reps = np.nanmean(np.stack([spearman(x, delay[k][2]) for k in keys]), 0)
-                    mean_est = np.nanmean([spearman(x, delay[k][1][None])[0] for k in keys])
-                extra[f"mean_rho_{setting}"] = {
-                    "rho": float(mean_est),
-                    "rho_ci95": interval(mean_reps),
-                }
-        out["delay_monotone"] = _claim("delay_monotone", panels, extra)
+        out["delay_monotone"] = _claim("delay_monotone", panels)
+        out["delay_monotone_pooled"] = _claim("delay_monotone_pooled", pooled_rho(delay))
+
         soft = []
         for setting, scenario, ne in sorted({(k[0], k[1], k[2][1]) for k in delay}):
             teams = sorted(k[2] for k in delay if k[:2] == (setting, scenario) and k[2][1] == ne)
@@ -279,6 +301,7 @@ def all_verdicts(pts) -> dict:
         steps = _curves(pts, "delay", "neg_steps")
         panels = [_panel(k, **monotone_decrease(*v)) for k, v in steps.items()]
         out["delay_steps_rise"] = _claim("delay_steps_rise", panels)
+        out["delay_steps_rise_pooled"] = _claim("delay_steps_rise_pooled", pooled_rho(steps))
     radius = _curves(pts, "radius")
     if radius:
         panels = [_panel(k, **interior_peak(*v)) for k, v in radius.items() if len(v[0]) >= 3]
@@ -363,13 +386,6 @@ def markdown(claims: dict, meta: dict) -> str:
         if name == "baselines":
             continue
         lines += ["", f"## {c['claim']}", ""]
-        for key, value in c.items():
-            if key.startswith("mean_rho_"):
-                lines.append(
-                    f"Mean rho over the panels ({key[9:]}): {value['rho']:.3f} "
-                    f"{_ci(value['rho_ci95'])}"
-                )
-                lines.append("")
         panels = c["panels"]
         stat_keys = [k for k in panels[0] if k not in ("setting", "scenario", "team", "verdict")]
         lines.append("| setting | scenario | team | " + " | ".join(stat_keys) + " | verdict |")

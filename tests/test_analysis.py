@@ -82,11 +82,17 @@ def test_a_strictly_decreasing_curve_supports_the_delay_claim():
     assert panel["rho"] == pytest.approx(-1.0)
     assert panel["rho_ci95"][1] < 0 and panel["verdict"] == "supported"
     assert claim["per_setting"]["walled"]["verdict"] == "supported"
+    pooled = verdicts.all_verdicts(pts)["delay_monotone_pooled"]["panels"][0]
+    assert pooled["rho"] == pytest.approx(-1.0) and pooled["verdict"] == "supported"
 
 
 def test_flat_noisy_or_rising_curves_do_not_support_it():
     flat = boot(curve_rows("delay", "tau", TAUS, [0.5] * 10, jitter=0.01))
     assert verdicts.all_verdicts(flat)["delay_monotone"]["panels"][0]["verdict"] == "inconclusive"
+    assert (
+        verdicts.all_verdicts(flat)["delay_monotone_pooled"]["panels"][0]["verdict"]
+        == "inconclusive"
+    )
     zero = boot(curve_rows("delay", "tau", TAUS, [0.0] * 10))
     panel = verdicts.all_verdicts(zero)["delay_monotone"]["panels"][0]
     assert np.isnan(panel["rho"]) and panel["verdict"] == "inconclusive"
