@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import csv
 import gzip
+import hashlib
 import io
 import json
 from collections.abc import Iterable, Sequence
@@ -177,9 +178,17 @@ def x_key(x) -> tuple:
     return (1, 0.0, str(x))
 
 
-def bootstrap(pts: Sequence[Point], replicates: int, rng: np.random.Generator) -> None:
-    """Fill each point's success_reps / steps_reps (see the module docstring)."""
+def bootstrap(pts: Sequence[Point], replicates: int, seed: int = 0) -> None:
+    """Fill each point's success_reps / steps_reps (see the module docstring).
+
+    Each cell draws from its own generator, seeded by `seed` and its cell id, so that its
+    replicates (and every verdict built on them) do not depend on which other rows were
+    loaded with it.
+    """
     for p in pts:
+        rng = np.random.default_rng(
+            [seed, int(hashlib.sha1(p.cell_id.encode()).hexdigest()[:8], 16)]
+        )
         test = [r["test"] for r in p.rows]
         n = np.array([t["episodes"] for t in test], dtype=np.int64)
         rate = np.array([t["success_rate"] for t in test])
@@ -333,9 +342,8 @@ def analyze(
     rows = load_rows(sources)
     if not rows:
         raise ValueError(f"no result rows in {[str(s) for s in sources]}")
-    rng = np.random.default_rng(seed)
     pts = points(rows)
-    bootstrap(pts, replicates, rng)
+    bootstrap(pts, replicates, seed)
     tab = table(pts)
     if not any(Path(s).resolve() == (out / "rows.jsonl.gz").resolve() for s in sources):
         write_rows(out / "rows.jsonl.gz", rows)

@@ -58,7 +58,7 @@ def curve_rows(experiment, x_field, xs, values, seeds=3, jitter=0.0, **kw):
 
 def boot(rows, replicates=1000):
     pts = aggregate.points(rows)
-    aggregate.bootstrap(pts, replicates, np.random.default_rng(1))
+    aggregate.bootstrap(pts, replicates, 1)
     return pts
 
 
@@ -158,6 +158,12 @@ def test_bootstrap_intervals_cover_the_estimate_and_shrink_with_episodes():
     assert lo < 0.5 < hi and hi - lo < 0.15
     slo, shi = p.ci("steps")
     assert slo < p.steps < shi
+    # a cell's replicates do not depend on the other rows analysed with it
+    other = [make_row("delay", "tau", 2, 0.3, s) for s in range(3)]
+    together = {
+        q.cell_id: q for q in boot(other + [make_row("delay", "tau", 1, 0.5, s) for s in range(3)])
+    }
+    assert np.array_equal(together[p.cell_id].success_reps, p.success_reps)
 
 
 # -- the whole analysis ---------------------------------------------------------------
@@ -263,7 +269,7 @@ def test_analyze_writes_table_verdicts_and_figures_and_rebuilds_from_its_rows(tm
     from analysis import figures
 
     pts = aggregate.points(aggregate.load_rows([out / "rows.jsonl.gz"]))
-    aggregate.bootstrap(pts, 300, np.random.default_rng(0))
+    aggregate.bootstrap(pts, 300, 0)
     delay = [p for p in pts if p.experiment == "delay"]
     figures.metric_panels(delay, again / "figures", "walled", "delay", bars=False)
     assert (again / "figures" / "fig09_delay_walled.svg").read_bytes() == (
