@@ -7,8 +7,9 @@ figures: a setting, a start scenario and a team. Rules, per panel:
 
 1. "Success falls as tau grows" (Figs. 9-10): Spearman's rank correlation rho of tau
    and the success rate. supported: the interval of rho lies below 0; contradicted:
-   above 0; otherwise inconclusive (also when success is the same at every tau, where
-   rho is undefined in more than half of the replicates). The pooled version applies
+   above 0; otherwise inconclusive. A curve (or a replicate) that is the same at every
+   tau has no trend and counts as rho = 0 (Spearman's rho is undefined there), so a
+   curve of zeros with one success somewhere is not a trend. The pooled version applies
    the same rule to the mean of rho over every panel of a setting (a weaker, average
    statement: success tends to fall with tau across teams and scenarios).
 2. "More pursuers soften the effect of delay" (Figs. 9-10): per scenario and evader
@@ -115,14 +116,11 @@ def sign_of(ci: Sequence[float]) -> int:
 # -- the four claims on one panel -----------------------------------------------------
 def monotone_decrease(x: Sequence[float], est: np.ndarray, reps: np.ndarray) -> dict:
     """Claim 1 on one curve: est (n,), reps (B, n)."""
-    rho = float(spearman(x, np.asarray(est)[None])[0])
-    rho_reps = spearman(x, reps)
-    defined = np.isfinite(rho_reps).mean()
+    # a curve that is the same at every tau has no trend: rho = 0 (Spearman's is undefined)
+    rho = float(np.nan_to_num(spearman(x, np.asarray(est)[None])[0]))
+    rho_reps = np.nan_to_num(spearman(x, reps))
     ci = interval(rho_reps)
-    if defined < 0.5:
-        verdict = INCONCLUSIVE
-    else:
-        verdict = {-1: SUPPORTED, 1: CONTRADICTED, 0: INCONCLUSIVE}[sign_of(ci)]
+    verdict = {-1: SUPPORTED, 1: CONTRADICTED, 0: INCONCLUSIVE}[sign_of(ci)]
     return {"rho": rho, "rho_ci95": ci, "verdict": verdict}
 
 
@@ -244,7 +242,7 @@ def _claim(name: str, panels: list[dict], extra: dict | None = None) -> dict:
 
 def pooled_rho(curves: dict) -> list[dict]:
     """Rule 1 on the mean of the panels' rho, one 'panel' per setting (all its teams and
-    scenarios); panels where the metric is constant (rho undefined) are left out."""
+    scenarios); a constant panel counts as rho = 0."""
     out = []
     for setting in sorted({k[0] for k in curves}):
         keys = [k for k in curves if k[0] == setting]
@@ -253,8 +251,8 @@ def pooled_rho(curves: dict) -> list[dict]:
             continue
         with np.errstate(invalid="ignore"), warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)
-            reps = np.nanmean(np.stack([spearman(x, curves[k][2]) for k in keys]), 0)
-            est = float(np.nanmean([spearman(x, curves[k][1][None])[0] for k in keys]))
+            reps = np.nan_to_num(np.stack([spearman(x, curves[k][2]) for k in keys])).mean(0)
+            est = float(np.nan_to_num([spearman(x, curves[k][1][None])[0] for k in keys]).mean())
         ci = interval(reps)
         verdict = {-1: SUPPORTED, 1: CONTRADICTED, 0: INCONCLUSIVE}[sign_of(ci)]
         if np.isnan(est):

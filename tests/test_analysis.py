@@ -95,7 +95,11 @@ def test_flat_noisy_or_rising_curves_do_not_support_it():
     )
     zero = boot(curve_rows("delay", "tau", TAUS, [0.0] * 10))
     panel = verdicts.all_verdicts(zero)["delay_monotone"]["panels"][0]
-    assert np.isnan(panel["rho"]) and panel["verdict"] == "inconclusive"
+    assert panel["rho"] == 0.0 and panel["verdict"] == "inconclusive"
+    # zeros with one success at one tau: no trend either
+    rows = curve_rows("delay", "tau", TAUS, [0.0] * 9 + [0.002])
+    panel = verdicts.all_verdicts(boot(rows))["delay_monotone"]["panels"][0]
+    assert panel["rho_ci95"][0] <= 0 and panel["verdict"] == "inconclusive"
     rising = boot(curve_rows("delay", "tau", TAUS, np.linspace(0.1, 0.9, 10)))
     assert verdicts.all_verdicts(rising)["delay_monotone"]["panels"][0]["verdict"] == "contradicted"
 
