@@ -617,12 +617,15 @@ def run_sweep(
         "env_steps": env_steps,
         "env_steps_per_s": env_steps / wall if wall > 0 else math.nan,
         "rows": new_rows,
+        "shard": list(shard),
     }
 
 
 def format_sweep_summary(summary: dict) -> str:
+    index, count = summary.get("shard", (0, 1))
+    runs = f"{summary['runs']} runs" + (f" in shard {index}/{count}" if count > 1 else "")
     lines = [
-        f"grid          {summary['cells']} cells x seeds = {summary['runs']} runs "
+        f"grid          {summary['cells']} cells, {runs} "
         f"({summary['skipped']} already done, {summary['new_rows']} new rows)",
         f"wall time     {summary['wall_s']:.1f} s in {summary['chunks']} chunk(s)",
         f"env steps     {summary['env_steps']:,} ({summary['env_steps_per_s']:,.0f} per s, "

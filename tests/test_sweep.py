@@ -133,6 +133,10 @@ def test_bad_preset_setting_backend_and_overrides(tmp_path):
         sweep.expand(["delay"], overrides=["env.boundary=wall"])
     with pytest.raises(ValueError, match="varies it"):
         sweep.expand(["delay"], overrides=["env.tau=3"])
+    with pytest.raises(ValueError, match="--shard 2/2 is invalid"):
+        sweep.run_sweep(["delay"], tmp_path / "x", shard=(2, 2))
+    with pytest.raises(SystemExit, match="--shard 'half' is invalid"):
+        cli_main(["sweep", "delay", "--shard", "half", "--out", str(tmp_path / "y")])
     with pytest.raises(SystemExit, match="unknown setting"):
         cli_main(["sweep", "delay", "--setting", "cave", "--out", str(tmp_path / "y")])
     assert not (tmp_path / "x").exists() and not (tmp_path / "y").exists()
@@ -263,3 +267,13 @@ def test_quick_sweep_from_the_command_line(tmp_path, capsys):
     shutil.rmtree(out / "rows")
     with pytest.raises(SystemExit, match="no preset|unknown preset"):
         cli_main(["sweep", "figs", "--out", str(out)])
+
+
+def test_shards_split_a_grid_into_disjoint_rows(tiny, tmp_path):
+    out = tmp_path / "sw"
+    a = sweep.run_sweep([tiny], out, setting="walled", progress=False, shard=(0, 2))
+    first = set(rows_of(out))
+    b = sweep.run_sweep([tiny], out, setting="walled", progress=False, shard=(1, 2))
+    assert a["new_rows"] == 2 and b["new_rows"] == 2  # two chunks: 1 and 2 pursuers
+    assert len(rows_of(out)) == 4 and len(first) == 2
+    assert sweep.run_sweep([tiny], out, setting="walled", progress=False)["new_rows"] == 0
