@@ -42,20 +42,24 @@ def preset_names() -> list[str]:
     return sorted(p.stem for p in PRESET_DIR.glob("*.toml") if not _is_grid(p))
 
 
-def load_preset(name_or_path: str) -> dict[str, dict[str, Any]]:
-    """A preset's sections {'env': {...}, 'dqn': {...}, 'run': {...}} from `train/NAME.toml` or a path."""
+def read_preset_file(name_or_path: str, known: list[str]) -> tuple[Path, dict[str, Any]]:
+    """(path, parsed TOML) of `train/NAME.toml` or a path; `known` names the presets
+    listed when the name is unknown."""
     path = Path(name_or_path)
     if not path.suffix:
         path = PRESET_DIR / f"{name_or_path}.toml"
     if not path.is_file():
-        raise ValueError(
-            f"unknown preset {name_or_path!r}: no file {path}; presets: {preset_names()}"
-        )
+        raise ValueError(f"unknown preset {name_or_path!r}: no file {path}; presets: {known}")
     with path.open("rb") as f:
         try:
-            data = tomllib.load(f)
+            return path, tomllib.load(f)
         except tomllib.TOMLDecodeError as err:
             raise ValueError(f"preset {path} is not valid TOML: {err}") from None
+
+
+def load_preset(name_or_path: str) -> dict[str, dict[str, Any]]:
+    """A preset's sections {'env': {...}, 'dqn': {...}, 'run': {...}} from `train/NAME.toml` or a path."""
+    path, data = read_preset_file(name_or_path, preset_names())
     if "grid" in data:
         raise ValueError(
             f"preset {path} is an experiment grid (it has a [grid] section): run it with "

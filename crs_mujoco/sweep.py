@@ -83,21 +83,9 @@ def sweep_preset_names() -> list[str]:
 
 def load_sweep_preset(name_or_path: str) -> tuple[dict[str, Any], dict[str, dict[str, Any]]]:
     """([grid] table, base sections {'env', 'dqn', 'run'}) of `train/NAME.toml` or a path."""
-    from crs_mujoco.runs import SECTIONS
+    from crs_mujoco.runs import SECTIONS, read_preset_file
 
-    path = Path(name_or_path)
-    if not path.suffix:
-        path = PRESET_DIR / f"{name_or_path}.toml"
-    if not path.is_file():
-        raise ValueError(
-            f"unknown preset {name_or_path!r}: no file {path}; sweep presets: "
-            f"{sweep_preset_names() + ['all']}"
-        )
-    with path.open("rb") as f:
-        try:
-            data = tomllib.load(f)
-        except tomllib.TOMLDecodeError as err:
-            raise ValueError(f"preset {path} is not valid TOML: {err}") from None
+    path, data = read_preset_file(name_or_path, sweep_preset_names() + ["all"])
     grid = dict(data.pop("grid", {}))
     unknown = sorted(set(data) - set(SECTIONS))
     if unknown:
