@@ -30,6 +30,7 @@ section (statistics, chunk and message indexes).
 
 from __future__ import annotations
 
+import bisect
 import functools
 import json
 import math
@@ -830,6 +831,7 @@ def read_log(path: Path) -> LogContents:
                 elif record.name == EPISODE_META:
                     episodes.append(_unjson(record.metadata))
             attachments = {a.name: (a.media_type, bytes(a.data)) for a in reader.iter_attachments()}
+            starts = [int(e["start_time_ns"]) for e in episodes]
             per_episode: list[list[dict]] = [[] for _ in episodes]
             tf: list[dict[str, list]] = [{} for _ in episodes]
             log_events: list[tuple[int, int, str]] = []
@@ -844,7 +846,7 @@ def read_log(path: Path) -> LogContents:
                     m = json.loads(message.data)
                     per_episode[m["episode_index"]].append(m)
                 elif channel.topic == "/tf":
-                    index = _episode_at(episodes, message.log_time)
+                    index = _episode_at(starts, episodes, message.log_time)
                     decoded = FrameTransforms.FromString(message.data)
                     for tr in decoded.transforms:
                         tf[index].setdefault(tr.child_frame_id, []).append(
@@ -881,11 +883,12 @@ def read_log(path: Path) -> LogContents:
     )
 
 
-def _episode_at(episodes: list[dict], time_ns: int) -> int:
-    for i, e in enumerate(episodes):
-        if e["start_time_ns"] <= time_ns <= e["end_time_ns"]:
-            return i
-    raise LogError(f"a message at {time_ns} ns lies outside every episode's time range")
+def _episode_at(starts: list[int], episodes: list[dict], time_ns: int) -> int:
+    """Index of the episode whose time range holds `time_ns` (`starts`: their start times)."""
+    i = bisect.bisect_right(starts, time_ns) - 1
+    if i < 0 or time_ns > episodes[i]["end_time_ns"]:
+        raise LogError(f"a message at {time_ns} ns lies outside every episode's time range")
+    return i
 
 
 def summarize_log(contents: LogContents) -> dict[str, Any]:
@@ -1281,6 +1284,8 @@ class EpisodeLogger:
             except (json.JSONDecodeError, KeyError, TypeError):
                 self.index = {}
         self._open_batches: dict[str, set[tuple[int, int]]] = {}
+        self._expected: dict[str, int] = {}
+        """Selected episodes per phase (counted once)."""
         self._writer: _BackgroundWriter | None = None
         self.trainer = None
         self.written: list[Path] = []
@@ -1323,15 +1328,14 @@ class EpisodeLogger:
             self._submit(f"{phase}.mcap", phase, trace, close=over)
 
     def _phase_over(self, phase: str, logged: set[tuple[int, int]]) -> bool:
-        """Every selected episode of the phase has been logged."""
-        t = self.trainer
-        target = t.run.train_episodes if phase == "train" else t.run.test_episodes
-        return all(
-            (run, ep) in logged
-            for run in range(t.K)
-            for ep in range(target)
-            if self.selection.wants(phase, run, ep)
-        )
+        """Every selected episode of the phase has been logged (only those are logged)."""
+        if phase not in self._expected:
+            t = self.trainer
+            target = t.run.train_episodes if phase == "train" else t.run.test_episodes
+            self._expected[phase] = sum(
+                self.selection.wants(phase, run, ep) for run in range(t.K) for ep in range(target)
+            )
+        return len(logged) >= self._expected[phase]
 
     def _submit(self, name: str, phase: str, trace: EpisodeTrace | None, close: bool) -> None:
         args = (
