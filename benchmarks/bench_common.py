@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import cProfile
 import io
+import json
 import os
 import platform
 import pstats
@@ -89,3 +90,14 @@ def base_machine_info() -> dict[str, Any]:
         pass
     info["git"] = git_state()
     return info
+
+
+def emit(data: dict[str, Any], text: str, json_path: str | None) -> dict[str, Any]:
+    """Print the report `text`, write `data` to `json_path` when given; returns `data`."""
+    print()
+    print(text, flush=True)
+    if json_path:
+        with open(json_path, "w") as f:
+            json.dump(data, f, indent=2)
+        print(f"\nwrote {json_path}")
+    return data

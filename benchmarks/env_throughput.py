@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from bench_common import base_machine_info, fmt_rate, profile_top, set_gl, verdict  # noqa: E402
+from bench_common import base_machine_info, emit, fmt_rate, profile_top, set_gl, verdict  # noqa: E402
 
 BATCHED_SIZES = (1, 64, 1024)
 """num_envs of the BatchedPursuit benchmarks."""
@@ -459,13 +459,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
         "main_process_mb": proc_status_mb(),
     }
     data["targets"] = evaluate(results, memory)
-    print()
-    print(report(data), flush=True)
-    if args.json:
-        with open(args.json, "w") as f:
-            json.dump(data, f, indent=2)
-        print(f"\nwrote {args.json}")
-    return data
+    return emit(data, report(data), args.json)
 
 
 if __name__ == "__main__":

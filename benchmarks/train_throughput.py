@@ -29,7 +29,6 @@ Run:  MUJOCO_GL=egl .venv/bin/python benchmarks/train_throughput.py [--quick] [-
 """
 
 import argparse
-import json
 import math
 import os
 import statistics
@@ -40,7 +39,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from bench_common import base_machine_info, fmt_rate, profile_top, set_gl, verdict  # noqa: E402
+from bench_common import base_machine_info, emit, fmt_rate, profile_top, set_gl, verdict  # noqa: E402
 
 SIZES = (1, 16, 64, 220)
 """K, the runs batched in one Trainer."""
@@ -612,13 +611,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     data["speedups"] = speedups(results)
     data["projection"] = projection(results, lengths)
     data["targets"] = evaluate(data)
-    print()
-    print(report(data), flush=True)
-    if args.json:
-        with open(args.json, "w") as f:
-            json.dump(data, f, indent=2)
-        print(f"\nwrote {args.json}")
-    return data
+    return emit(data, report(data), args.json)
 
 
 if __name__ == "__main__":

@@ -147,11 +147,11 @@ def _pose(xy: Sequence[float], z: float = 0.0) -> Pose:
     return Pose(position=Vector3(x=float(xy[0]), y=float(xy[1]), z=z), orientation=_IDENTITY)
 
 
-def _line(kind: int, points, rgba, thickness: float = 0.3, origin=(0, 0)) -> LinePrimitive:
-    """A line through `points`, given relative to `origin` (world cells)."""
+def _line(kind: int, points, rgba, thickness: float = 0.3) -> LinePrimitive:
+    """A line through `points` (cells, relative to its pose: the origin until moved)."""
     return LinePrimitive(
         type=kind,
-        pose=_pose(origin),
+        pose=_pose((0, 0)),
         thickness=thickness,
         scale_invariant=False,
         points=[p if isinstance(p, Point3) else _point(p, 0.05) for p in points],
