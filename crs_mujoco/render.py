@@ -140,6 +140,12 @@ def _probe(backend: str) -> str | None:
     return lines[-1] if lines else f"exit status {proc.returncode}"
 
 
+_PYOPENGL_SERVES = {"linux": ("egl", "glx")}
+"""PyOpenGL platforms that serve more than the backend they are named after: from
+PyOpenGL 4, `LinuxPlatform` serves both EGL and GLX contexts (it asks each for the
+current context at run time); before 4, EGL and GLX had platforms of their own."""
+
+
 def _pyopengl_platform() -> str | None:
     """The platform PyOpenGL is already bound to in this process (lower case), if any."""
     platform = sys.modules.get("OpenGL.platform")
@@ -148,6 +154,11 @@ def _pyopengl_platform() -> str | None:
         return None
     name = type(bound).__name__.lower()
     return name.removesuffix("platform")
+
+
+def _platform_serves(platform: str, backend: str) -> bool:
+    """Whether a PyOpenGL platform (`_pyopengl_platform()`) can drive `backend`'s contexts."""
+    return backend in _PYOPENGL_SERVES.get(platform, (platform,))
 
 
 def _install(backend: str) -> None:
@@ -167,7 +178,7 @@ def _install(backend: str) -> None:
             "unset PYOPENGL_PLATFORM"
         )
     bound = _pyopengl_platform()
-    if bound is not None and bound != backend:
+    if bound is not None and not _platform_serves(bound, backend):
         raise RuntimeError(
             f"OpenGL is already loaded for {bound!r} in this process; start Python with "
             f"MUJOCO_GL={backend} to render with {backend}"

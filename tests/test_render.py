@@ -295,6 +295,22 @@ def test_rendering_switched_off_or_a_conflicting_backend_is_a_clear_error(monkey
         select_gl_backend()
 
 
+@pytest.mark.parametrize(
+    "platform, backend, serves",
+    [
+        ("linux", "egl", True),  # PyOpenGL 4: one platform for EGL and GLX
+        ("linux", "glx", True),
+        ("linux", "osmesa", False),
+        ("egl", "egl", True),  # PyOpenGL 3: a platform per backend
+        ("egl", "osmesa", False),
+        ("osmesa", "osmesa", True),
+        ("osmesa", "egl", False),
+    ],
+)
+def test_a_pyopengl_platform_serves_its_own_backends_only(platform, backend, serves):
+    assert render_mod._platform_serves(platform, backend) is serves
+
+
 def test_the_probe_reports_success_or_the_reason_in_one_line():
     assert render_mod._probe("egl") is None  # this machine renders through EGL (llvmpipe)
     reason = render_mod._probe("no-such-backend")
