@@ -374,6 +374,8 @@ def evaluate(data: dict[str, Any]) -> list[dict[str, Any]]:
 
 
 def report(data: dict[str, Any]) -> str:
+    from crs_mujoco.trainer import AUTO_THREADS_MIN_RUNS
+
     m = data["machine"]
     lines = [
         "## crs_mujoco training throughput (batched CRS-DQN trainer)",
@@ -383,7 +385,7 @@ def report(data: dict[str, Any]) -> str:
         f"at end {', '.join(f'{x:.2f}' for x in m.get('loadavg_end') or [])}",
         f"python {m['python']}, numpy {m['numpy']}, mujoco {m['mujoco']}, torch {m['torch']} "
         f"(trainers' torch_threads={THREADS}"
-        f"{' = auto: 1 thread below 64 runs, every core from 64' if not THREADS else ''}; "
+        f"{f' = auto: 1 thread below {AUTO_THREADS_MIN_RUNS} runs, every core from {AUTO_THREADS_MIN_RUNS}' if not THREADS else ''}; "
         f"interop {m['torch_num_interop_threads']}), "
         f"device {m['device']}{' (' + m['device_name'] + ')' if m['device_name'] else ''}, "
         f"MUJOCO_GL={m['MUJOCO_GL']}; crs_mujoco at {m['git']}",

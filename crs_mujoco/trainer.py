@@ -49,9 +49,11 @@ TEST_SEED_OFFSET = 1_000_003
 """Test episodes of seed s are episodes 0.. of the env seed s + TEST_SEED_OFFSET."""
 
 
-AUTO_THREADS_MIN_RUNS = 64
-"""With torch_threads=0, batches of at least this many runs use every core (measured on
-2 cores: K=220 trains 24% faster on 2 threads, a single run 18% slower)."""
+AUTO_THREADS_MIN_RUNS = 8
+"""With torch_threads=0, batches of at least this many runs use every core. Measured on
+the quiet 2-core machine, walled arena, 2 threads against 1: K = 8 and 16 train 10-40%
+faster, K = 20-58 (the sweep's chunks) 13-44%, K = 220 30-50%; a single run is within
+noise (+-10%). On a machine loaded by other jobs set torch_threads=1."""
 
 
 def auto_threads(requested: int, runs: int) -> int:
