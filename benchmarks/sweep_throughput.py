@@ -20,13 +20,14 @@ waits for its slowest run, which this projection ignores (it assumes the runs of
 chunk have equal episode lengths).
 
 Run:  MUJOCO_GL=egl .venv/bin/python benchmarks/sweep_throughput.py [--setting walled]
-      [--seconds 20] [--lengths-from runs/results-walled] [--json PATH]
+      [--seconds 20] [--lengths-from analysis/results/section5/rows.jsonl.gz] [--json PATH]
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import gzip
 import json
 import os
 import sys
@@ -75,8 +76,17 @@ def _window(trainer, seconds: float, warm: bool) -> dict[str, Any]:
     }
 
 
-def lengths_from(folder: Path) -> tuple[float, float] | None:
-    rows = [json.loads(p.read_text()) for p in (folder / "rows").glob("*.json")]
+def lengths_from(source: Path, setting: str) -> tuple[float, float] | None:
+    """Mean training and test episode lengths of the `setting` rows of a finished sweep.
+
+    `source`: a sweep folder or a consolidated `rows.jsonl.gz` (as `analysis` writes).
+    """
+    if source.is_dir():
+        rows = [json.loads(p.read_text()) for p in (source / "rows").glob("*.json")]
+    else:
+        with gzip.open(source, "rt") as f:
+            rows = [json.loads(line) for line in f if line.strip()]
+    rows = [r for r in rows if r.get("setting") == setting]
     if not rows:
         return None
     train = sum(r["env_steps"]["train"] for r in rows) / sum(r["train"]["episodes"] for r in rows)
@@ -123,7 +133,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
             f"mean length {train['mean_length'] or float('nan'):.1f}), "
             f"test {fmt_rate(test['rate'])} env-steps/s"
         )
-    real = lengths_from(Path(args.lengths_from)) if args.lengths_from else None
+    real = lengths_from(Path(args.lengths_from), args.setting) if args.lengths_from else None
     projections = {}
     for name in ("window", "sweep rows", "max_steps"):
         if name == "sweep rows" and real is None:
@@ -177,7 +187,9 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     ap.add_argument("--seconds", type=float, default=20.0, help="timed training seconds a chunk")
     ap.add_argument("--chunks", type=int, default=0, help="measure only the first N chunks")
     ap.add_argument("--threads", type=int, default=0, help="torch threads (0: the trainer's auto)")
-    ap.add_argument("--lengths-from", default=None, help="a finished sweep folder")
+    ap.add_argument(
+        "--lengths-from", default=None, help="a finished sweep folder or its rows.jsonl.gz"
+    )
     ap.add_argument("--json", default=None, help="also write the figures here")
     return ap.parse_args(argv)
 

@@ -51,3 +51,30 @@ def test_log_benchmark_times_the_logging_inside_a_training_run(tmp_path):
     assert out["files"] == bench.RUNS and out["logged_steps"] == out["env_steps"]
     assert 0 < out["logging_seconds"] < out["seconds"]
     assert bench.train_once(1, "none", tmp_path / "none")["logging_seconds"] == 0
+
+
+def test_sweep_benchmark_reads_episode_lengths_of_one_setting(tmp_path):
+    import gzip
+    import json
+
+    def row(setting, train, test):
+        return {
+            "setting": setting,
+            "env_steps": {"train": train, "test": test},
+            "train": {"episodes": 10},
+            "test": {"episodes": 5},
+        }
+
+    rows = [row("walled", 1000, 600), row("walled", 2000, 400), row("literal", 50, 50)]
+    source = tmp_path / "rows.jsonl.gz"
+    with gzip.open(source, "wt") as f:
+        f.writelines(json.dumps(r) + "\n" for r in rows)
+    folder = tmp_path / "sweep"
+    (folder / "rows").mkdir(parents=True)
+    for i, r in enumerate(rows):
+        (folder / "rows" / f"r{i}.json").write_text(json.dumps(r))
+    bench = load("sweep_throughput")
+    for where in (source, folder):
+        assert bench.lengths_from(where, "walled") == (150.0, 100.0)
+        assert bench.lengths_from(where, "literal") == (5.0, 10.0)
+    assert bench.lengths_from(source, "other") is None
