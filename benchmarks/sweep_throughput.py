@@ -19,6 +19,14 @@ episodes, if given), and `max_steps` (every episode to the end). A lockstep trai
 waits for its slowest run, which this projection ignores (it assumes the runs of a
 chunk have equal episode lengths).
 
+With `--end-to-end E,T` it also sweeps the whole grid for real at a reduced protocol (E
+training + T test episodes per run, every chunk trained and tested to its end through
+`sweep.train_chunk`, the lockstep waiting for each chunk's slowest run included), twice
+side by side: cut into chunks of one team size each (`sweep.chunks(split_teams=True)`,
+how sweeps were cut before one Trainer held several team sizes) and cut as
+`crs-mujoco sweep` cuts it now (team sizes batched together), and prints the wall times
+and their ratio. `--end-to-end-only` skips the windows.
+
 Run:  MUJOCO_GL=egl .venv/bin/python benchmarks/sweep_throughput.py [--setting walled]
       [--seconds 20] [--lengths-from analysis/results/section5/rows.jsonl.gz] [--json PATH]
 """
@@ -94,10 +102,61 @@ def lengths_from(source: Path, setting: str) -> tuple[float, float] | None:
     return train, test
 
 
+def end_to_end(sweep, setting: str, train: int, test: int, threads: int) -> dict[str, Any]:
+    """Wall time of the whole grid at `train` + `test` episodes: split by team, and mixed."""
+    cells = sweep.expand(list(sweep.ALL_PRESETS), setting, train_episodes=train, test_episodes=test)
+    if threads:
+        cells = [
+            dataclasses.replace(c, run=dataclasses.replace(c.run, torch_threads=threads))
+            for c in cells
+        ]
+    out = {"train_episodes": train, "test_episodes": test, "cells": len(cells)}
+    for name, split in (("one team size a chunk", True), ("team sizes together", False)):
+        cut = sweep.chunks(cells, [0], split_teams=split)
+        t0 = time.perf_counter()
+        steps = sum(sweep.train_chunk(ch, set(), lambda row: None) for ch in cut)
+        wall = time.perf_counter() - t0
+        out[name] = {
+            "chunks": [len(ch.members) for ch in cut],
+            "wall_s": wall,
+            "env_steps": steps,
+            "rate": steps / wall,
+        }
+        print(
+            f"end to end, {name}: {len(cut)} chunks {out[name]['chunks']}, {wall:.1f} s, "
+            f"{steps:,} env steps, {fmt_rate(steps / wall)} env-steps/s",
+            flush=True,
+        )
+    split, mixed = out["one team size a chunk"], out["team sizes together"]
+    out["speedup"] = split["wall_s"] / mixed["wall_s"]
+    return out
+
+
 def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     args = parse_args(argv)
     set_gl()
     from crs_mujoco import sweep
+
+    e2e = None
+    if args.end_to_end:
+        train, test = (int(x) for x in args.end_to_end.split(","))
+        print(f"machine: {base_machine_info()}")
+        e2e = end_to_end(sweep, args.setting, train, test, args.threads)
+        print(
+            f"\n| whole {args.setting} grid, seed 0, {train} + {test} episodes | chunks | wall time "
+            "| env steps | env-steps/s |\n|---|---|---:|---:|---:|"
+        )
+        for name in ("one team size a chunk", "team sizes together"):
+            r = e2e[name]
+            print(
+                f"| {name} | {len(r['chunks'])} ({', '.join(map(str, r['chunks']))} runs) | "
+                f"{r['wall_s'] / 60:.2f} min | {r['env_steps']:,} | {fmt_rate(r['rate'])} |"
+            )
+        print(f"\nteam sizes together: {e2e['speedup']:.2f}x faster end to end")
+        if args.end_to_end_only:
+            if args.json:
+                Path(args.json).write_text(json.dumps({"end_to_end": e2e}, indent=2) + "\n")
+            return {"end_to_end": e2e}
     from crs_mujoco.trainer import Trainer
 
     cells = sweep.expand(list(sweep.ALL_PRESETS), args.setting)
@@ -161,6 +220,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
         "training_rate_overall": steps / secs if secs else None,
         "lengths_from_rows": real,
         "projection_minutes": projections,
+        "end_to_end": e2e,
     }
     print()
     print("| episode lengths assumed | projected wall time of the grid |")
@@ -190,8 +250,22 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     ap.add_argument(
         "--lengths-from", default=None, help="a finished sweep folder or its rows.jsonl.gz"
     )
+    ap.add_argument(
+        "--end-to-end",
+        default=None,
+        metavar="E,T",
+        help="also sweep the whole grid at E + T episodes, split by team and mixed",
+    )
+    ap.add_argument("--end-to-end-only", action="store_true", help="skip the timed windows")
     ap.add_argument("--json", default=None, help="also write the figures here")
-    return ap.parse_args(argv)
+    args = ap.parse_args(argv)
+    if args.end_to_end is not None:
+        parts = args.end_to_end.split(",")
+        if len(parts) != 2 or not all(x.strip().isdigit() and int(x) >= 1 for x in parts):
+            ap.error(f"--end-to-end {args.end_to_end!r}: expected E,T, two integers >= 1")
+    elif args.end_to_end_only:
+        ap.error("--end-to-end-only needs --end-to-end E,T")
+    return args
 
 
 if __name__ == "__main__":

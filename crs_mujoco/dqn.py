@@ -27,6 +27,9 @@ import numpy as np
 import torch
 
 LOSSES = ("mse", "huber")
+SUBSET_BELOW = 0.75
+"""An update computes only its active members when fewer than this fraction are active
+(gathering their weights costs less than computing the idle ones)."""
 
 
 @dataclass(frozen=True)
@@ -106,32 +109,58 @@ class EnsembleMLP(torch.nn.Module):
     Member m's initial weights are drawn from `torch.Generator().manual_seed(seeds[m])`
     as `torch.nn.Linear` draws them (uniform in ±1/sqrt(fan_in)), so a member built alone
     with the same seed starts from the same weights.
+
+    Members may have narrower inputs than `in_dim` (`in_dims[m]`, for runs of other team
+    sizes batched together): member m's first layer is drawn as for `in_dims[m]` inputs
+    and padded with zero rows, and its inputs are padded with zeros. A zero row meets
+    only zero inputs, so it adds exact zeros to the products, gets exact zero gradients
+    and stays zero under Adam: the member computes what it computes alone.
     """
 
     def __init__(
-        self, seeds: list[int], in_dim: int, out_dim: int, hidden: tuple[int, ...]
+        self,
+        seeds: list[int],
+        in_dim: int,
+        out_dim: int,
+        hidden: tuple[int, ...],
+        in_dims: list[int] | None = None,
     ) -> None:
         super().__init__()
-        sizes = [in_dim, *hidden, out_dim]
+        in_dims = [in_dim] * len(seeds) if in_dims is None else list(in_dims)
+        if len(in_dims) != len(seeds) or not all(1 <= d <= in_dim for d in in_dims):
+            raise ValueError(
+                f"in_dims must give {len(seeds)} input widths in 1..{in_dim}; got {in_dims}"
+            )
         self.weights = torch.nn.ParameterList()
         self.biases = torch.nn.ParameterList()
         gens = [torch.Generator().manual_seed(int(s)) for s in seeds]
-        for fan_in, fan_out in zip(sizes[:-1], sizes[1:]):
-            bound = 1.0 / math.sqrt(fan_in)
-            w = torch.stack(
-                [(torch.rand(fan_in, fan_out, generator=g) * 2 - 1) * bound for g in gens]
-            )
-            b = torch.stack([(torch.rand(1, fan_out, generator=g) * 2 - 1) * bound for g in gens])
-            self.weights.append(torch.nn.Parameter(w))
-            self.biases.append(torch.nn.Parameter(b))
+        sizes = [None, *hidden, out_dim]
+        for layer, fan_out in enumerate(sizes[1:]):
+            ws, bs = [], []
+            for g, d in zip(gens, in_dims):
+                fan_in = d if layer == 0 else sizes[layer]
+                bound = 1.0 / math.sqrt(fan_in)
+                w = (torch.rand(fan_in, fan_out, generator=g) * 2 - 1) * bound
+                if layer == 0 and d < in_dim:
+                    w = torch.cat([w, torch.zeros(in_dim - d, fan_out)])
+                ws.append(w)
+                bs.append((torch.rand(1, fan_out, generator=g) * 2 - 1) * bound)
+            self.weights.append(torch.nn.Parameter(torch.stack(ws)))
+            self.biases.append(torch.nn.Parameter(torch.stack(bs)))
 
     @property
     def members(self) -> int:
         return self.weights[0].shape[0]
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
+    def forward(self, x: torch.Tensor, members: slice | torch.Tensor | None = None) -> torch.Tensor:
+        """x: (M, N, in) for every member, or for the members `members` only (a slice,
+        or an index tensor: gradients reach those members' weights alone)."""
         last = len(self.weights) - 1
         for i, (w, b) in enumerate(zip(self.weights, self.biases)):
+            if isinstance(members, torch.Tensor):
+                w, b = w.index_select(0, members), b.index_select(0, members)
+            elif members is not None:
+                w, b = w[members], b[members]
             x = torch.baddbmm(b, x, w)
             if i < last:
                 x = x.relu_()  # in place: baddbmm's backward does not need its output
@@ -191,23 +220,29 @@ class ReplayBuffer:
         self.ptr = (self.ptr + counts) % self.capacity
         self.size = np.minimum(self.size + counts, self.capacity)
 
-    def sample(self, uniforms: np.ndarray) -> tuple[torch.Tensor, ...]:
-        """uniforms: (M, batch) in [0, 1): member m's batch is rows floor(u * size_m)."""
-        rows = np.minimum(
-            (uniforms * self.size[:, None]).astype(np.int64), np.maximum(self.size - 1, 0)[:, None]
-        )
+    def sample(
+        self, uniforms: np.ndarray, members: np.ndarray | None = None
+    ) -> tuple[torch.Tensor, ...]:
+        """uniforms: (M, batch) in [0, 1): member m's batch is rows floor(u * size_m).
+
+        With `members` (indices), only those members' batches, from their rows of
+        `uniforms`: (len(members), batch, ...)."""
+        if members is None:
+            members = np.arange(len(self.size))
+            u = uniforms
+        else:
+            u = uniforms[members]
+        size = self.size[members]
+        rows = np.minimum((u * size[:, None]).astype(np.int64), np.maximum(size - 1, 0)[:, None])
+        total = len(self.size) * self.capacity
         M, batch = rows.shape
         # one flat index per row: index_select on (M * capacity, ...) views beats 2-D indexing
         flat = torch.as_tensor(
-            (np.arange(M)[:, None] * self.capacity + rows).reshape(-1), device=self.device
+            (members[:, None] * self.capacity + rows).reshape(-1), device=self.device
         )
 
         def take(t: torch.Tensor) -> torch.Tensor:
-            return (
-                t.view(M * self.capacity, *t.shape[2:])
-                .index_select(0, flat)
-                .view(M, batch, *t.shape[2:])
-            )
+            return t.view(total, *t.shape[2:]).index_select(0, flat).view(M, batch, *t.shape[2:])
 
         return (
             take(self.obs),
@@ -301,12 +336,16 @@ class SideLearner:
         obs_dim: int,
         n_moves: int,
         device: torch.device,
+        obs_dims: list[int] | None = None,
     ) -> None:
+        """`obs_dims`: each member's own observation width, where narrower than `obs_dim`
+        (its observations come zero-padded to `obs_dim`; see `EnsembleMLP`)."""
         self.config = config
         self.device = device
         self.n_moves = n_moves
-        self.online = EnsembleMLP(seeds, obs_dim, n_moves, config.hidden).to(device)
-        self.target = EnsembleMLP(seeds, obs_dim, n_moves, config.hidden).to(device)
+        hidden = config.hidden
+        self.online = EnsembleMLP(seeds, obs_dim, n_moves, hidden, obs_dims).to(device)
+        self.target = EnsembleMLP(seeds, obs_dim, n_moves, hidden, obs_dims).to(device)
         self.target.load_state_dict(self.online.state_dict())
         self.target.requires_grad_(False)
         self.optim = MemberAdam(list(self.online.parameters()), config.lr, config.adam_eps)
@@ -314,35 +353,51 @@ class SideLearner:
         self.updates = np.zeros(len(seeds), dtype=np.int64)
 
     @torch.no_grad()
-    def greedy(self, obs: torch.Tensor, allowed: torch.Tensor) -> torch.Tensor:
-        """obs: (M, N, D); allowed: (M, N, A) bool. Returns (M, N) best allowed moves."""
-        return masked_argmax(self.online(obs), allowed)
+    def greedy(
+        self, obs: torch.Tensor, allowed: torch.Tensor, members: slice | None = None
+    ) -> torch.Tensor:
+        """obs: (M, N, D); allowed: (M, N, A) bool. Returns (M, N) best allowed moves.
+
+        With `members`, the rows are those members' only."""
+        return masked_argmax(self.online(obs, members), allowed)
 
     def update(self, active: np.ndarray, uniforms: np.ndarray) -> torch.Tensor:
         """One update of every active member. uniforms: (M, batch) for sampling.
 
-        Returns the (M,) per-member losses (0 for inactive members).
+        Returns the (M,) per-member losses (0 for inactive members). Where fewer than
+        SUBSET_BELOW of the members are active (runs done with their phase wait for the
+        slowest), only the active ones are computed; the numbers are the same either way.
         """
         cfg = self.config
+        M = len(active)
+        subset = None
+        if active.sum() < SUBSET_BELOW * M:
+            subset = np.flatnonzero(active)
+        members = None if subset is None else torch.as_tensor(subset, device=self.device)
         # sample
-        obs, action, reward, next_obs, next_allowed, terminal = self.buffer.sample(uniforms)
+        obs, action, reward, next_obs, next_allowed, terminal = self.buffer.sample(uniforms, subset)
         # target (eqs. 16 / 24): bootstrap over the next state's allowed moves only
         with torch.no_grad():
-            q_next = self.target(next_obs)
+            q_next = self.target(next_obs, members)
             if cfg.double:
-                choice = masked_argmax(self.online(next_obs), next_allowed)
+                choice = masked_argmax(self.online(next_obs, members), next_allowed)
                 best = q_next.gather(-1, choice[..., None])[..., 0]
             else:
                 best = masked_max(q_next, next_allowed)
+            # a real transition allows hover at least; a row allowing nothing is an
+            # empty slot (of a member not yet updating, or never: a padding agent)
+            best = torch.where(next_allowed.any(-1), best, 0.0)
             y = reward + cfg.gamma * (1.0 - terminal) * best
         # loss (eqs. 17 / 25), per member
-        q = self.online(obs).gather(-1, action[..., None])[..., 0]
+        q = self.online(obs, members).gather(-1, action[..., None])[..., 0]
         if cfg.loss == "mse":
             per_member = ((q - y) ** 2).mean(-1)
         else:
             per_member = torch.nn.functional.smooth_l1_loss(q, y, reduction="none").mean(-1)
         on = torch.as_tensor(active, device=self.device)
-        total = (per_member * on).sum()
+        if members is not None:  # back to (M,): the inactive members' losses are 0
+            per_member = torch.zeros(M, device=self.device).index_put((members,), per_member)
+        total = torch.where(on, per_member, 0.0).sum()
         # step
         for p in self.online.parameters():
             p.grad = None
@@ -353,7 +408,7 @@ class SideLearner:
         due = active & (self.updates % cfg.target_sync == 0)
         if due.any():
             self.sync(due)
-        return per_member.detach() * on
+        return torch.where(on, per_member.detach(), 0.0)
 
     @torch.no_grad()
     def sync(self, members: np.ndarray) -> None:

@@ -15,7 +15,8 @@ configuration (a `RunConfig` without seeds); its id is a hash of that configurat
 the same configuration reached from two presets is one cell, trained once.
 
 Running: cells are grouped by what one `Trainer` can batch (the env shape fields of
-`rules.SHAPE_FIELDS` and the run fields of `trainer.COMMON_FIELDS`), and each group's
+`rules.SHAPE_FIELDS` other than the team sizes, and the run fields of
+`trainer.COMMON_FIELDS`; one Trainer holds several team sizes), and each group's
 (cell, seed) runs are cut into chunks of at most `max_runs`, each trained and tested in
 lockstep by one Trainer. A run's row is written (atomically, `DIR/rows/<cell>-s<seed>.json`)
 as soon as its test episodes are done. `DIR/grid.json` describes the grid; a sweep
@@ -237,13 +238,14 @@ def expand(
     return list(cells.values())
 
 
-def group_key(run) -> str:
-    """Cells with equal keys can share one Trainer."""
+def group_key(run, split_teams: bool = False) -> str:
+    """Cells with equal keys can share one Trainer (`split_teams`: only of one team size)."""
     from crs_mujoco.rules import SHAPE_FIELDS
-    from crs_mujoco.trainer import COMMON_FIELDS
+    from crs_mujoco.trainer import COMMON_FIELDS, TEAM_FIELDS
 
     game = run.game
-    shape = {name: getattr(game, name) for name in SHAPE_FIELDS}
+    fields = [f for f in SHAPE_FIELDS if split_teams or f not in TEAM_FIELDS]
+    shape = {name: getattr(game, name) for name in fields}
     common = {name: getattr(run, name) for name in COMMON_FIELDS}
     common["dqn"] = dataclasses.asdict(common["dqn"])
     return json.dumps({"shape": shape, "common": common}, sort_keys=True, default=list)
@@ -261,18 +263,25 @@ class Chunk:
         return hashlib.sha1(keys.encode()).hexdigest()[:12]
 
 
-def chunks(cells: Sequence[Cell], seeds: Sequence[int], max_runs: int = MAX_RUNS) -> list[Chunk]:
+def chunks(
+    cells: Sequence[Cell],
+    seeds: Sequence[int],
+    max_runs: int = MAX_RUNS,
+    split_teams: bool = False,
+) -> list[Chunk]:
     """The grid's runs cut into Trainer-sized chunks of one group each, evenly sized.
 
     The cut depends on the grid and the seeds only (not on what is finished), so a
-    resumed sweep finds its chunks' checkpoints again.
+    resumed sweep finds its chunks' checkpoints again. `split_teams` gives every team
+    size chunks of its own (how sweeps were cut before one Trainer held several; for
+    comparisons).
     """
     if max_runs < 1:
         raise ValueError(f"max_runs={max_runs} must be >= 1")
     groups: dict[str, list[tuple[Cell, int]]] = {}
     for cell in cells:
         for seed in seeds:
-            groups.setdefault(group_key(cell.run), []).append((cell, seed))
+            groups.setdefault(group_key(cell.run, split_teams), []).append((cell, seed))
     out = []
     for members in groups.values():
         n = math.ceil(len(members) / max_runs)

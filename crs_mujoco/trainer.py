@@ -39,6 +39,7 @@ from crs_mujoco.dqn import DQNConfig, SideLearner
 from crs_mujoco.metrics import summarize
 from crs_mujoco.moves import EVADER_MOVES, HOVER, N_EVADER_MOVES, N_PURSUER_MOVES, PURSUER_MOVES
 from crs_mujoco.policies import greedy
+from crs_mujoco.rules import SHAPE_FIELDS
 
 POLICIES = ("crs-dqn", "dqn", "rule", "random")
 """'crs-dqn': learned, masked; 'dqn': learned over all moves (mask 'none'); 'rule': the
@@ -189,24 +190,50 @@ def _run_streams(seed: int) -> tuple[np.random.Generator, int]:
 
 
 class Side:
-    """How one side of every run chooses its moves (and learns, if it does)."""
+    """How one side of every run chooses its moves (and learns, if it does).
 
-    def __init__(self, run: RunConfig, side: str, inits: list[int], device: torch.device) -> None:
+    `games` is each run's game. Runs of several team sizes share one ensemble: a member
+    has room for the largest team's observation (`obs_dim`), and a run with a
+    narrower one is fed its observations zero-padded (see `dqn.EnsembleMLP`); with
+    `share_network=False` each run has `n_agents` (the largest team) members, of
+    which its own team's first ones are used.
+    """
+
+    def __init__(
+        self,
+        run: RunConfig,
+        side: str,
+        inits: list[int],
+        device: torch.device,
+        games: Sequence[EnvConfig],
+    ) -> None:
         self.side = side
         self.policy = getattr(run, f"{side}_policy")
         self.learning = run.learns(side)
         self.table = PURSUER_MOVES if side == "pursuer" else EVADER_MOVES
         self.n_moves = N_PURSUER_MOVES if side == "pursuer" else N_EVADER_MOVES
-        game = run.game
-        self.n_agents = game.n_pursuers if side == "pursuer" else game.n_evaders
-        obs_dim = game.pursuer_obs_dim if side == "pursuer" else game.evader_obs_dim
+        agents = [g.n_pursuers if side == "pursuer" else g.n_evaders for g in games]
+        dims = [g.pursuer_obs_dim if side == "pursuer" else g.evader_obs_dim for g in games]
+        self.agents = np.array(agents)
+        """Each run's agents of this side."""
+        self.n_agents = max(agents)
+        self.obs_dim = max(dims)
         self.shared = run.dqn.share_network
         self.learner = None
         if self.policy in LEARNED:
-            members = (
-                inits if self.shared else [s * 131 + j for s in inits for j in range(self.n_agents)]
+            if self.shared:
+                members, widths = inits, dims
+            else:
+                members = [s * 131 + j for s in inits for j in range(self.n_agents)]
+                widths = [d for d in dims for _ in range(self.n_agents)]
+            self.learner = SideLearner(
+                run.dqn,
+                members,
+                self.obs_dim,
+                self.n_moves,
+                device,
+                None if min(widths) == self.obs_dim else widths,
             )
-            self.learner = SideLearner(run.dqn, members, obs_dim, self.n_moves, device)
         self.device = device
 
     def _obs(self, obs: core.Observation) -> tuple[np.ndarray, np.ndarray]:
@@ -214,12 +241,34 @@ class Side:
             return obs.pursuer, obs.pursuer_mask.astype(bool)
         return obs.evader, obs.evader_mask.astype(bool)
 
-    def _to_members(self, x: np.ndarray) -> torch.Tensor:
-        """(K, N, ...) per run and agent -> (members, rows, ...) for the ensemble."""
-        t = torch.as_tensor(x, device=self.device)
-        if self.shared:
-            return t
-        return t.reshape(t.shape[0] * t.shape[1], 1, *t.shape[2:])
+    def _padded(self, vec: np.ndarray) -> np.ndarray:
+        """Observation vectors (..., D) as float32 (..., obs_dim), zero-padded."""
+        if vec.shape[-1] == self.obs_dim:
+            return vec.astype(np.float32)
+        out = np.zeros((*vec.shape[:-1], self.obs_dim), dtype=np.float32)
+        out[..., : vec.shape[-1]] = vec
+        return out
+
+    def _member_rows(self, runs: slice) -> slice:
+        per = 1 if self.shared else self.n_agents
+        return slice(runs.start * per, runs.stop * per)
+
+    def _greedy(self, vec: np.ndarray, allowed: np.ndarray, runs: slice) -> np.ndarray:
+        """Greedy moves (K, N) of the runs `runs` from their (K, N, D) observations."""
+        K, N = allowed.shape[:2]
+        x = self._padded(vec)
+        if self.shared:  # a member per run, its agents as rows
+            t, ok = torch.as_tensor(x), torch.as_tensor(allowed)
+        else:  # a member per agent: (K * n_agents, 1, ...), a smaller team padded
+            if N < self.n_agents:
+                x = np.concatenate([x, np.zeros((K, self.n_agents - N, self.obs_dim), x.dtype)], 1)
+                allowed = np.concatenate(
+                    [allowed, np.ones((K, self.n_agents - N, self.n_moves), bool)], 1
+                )
+            t = torch.as_tensor(x).reshape(K * self.n_agents, 1, self.obs_dim)
+            ok = torch.as_tensor(allowed).reshape(K * self.n_agents, 1, self.n_moves)
+        q = self.learner.greedy(t.to(self.device), ok.to(self.device), self._member_rows(runs))
+        return q.reshape(K, -1)[:, :N].cpu().numpy()
 
     def act(
         self,
@@ -227,11 +276,13 @@ class Side:
         eps: np.ndarray,
         rngs: list[np.random.Generator],
         active: np.ndarray,
+        runs: slice | None = None,
     ) -> np.ndarray:
-        """Moves (K, N) for every run; eps: (K,) exploration rate per run.
+        """Moves (K, N) for the K runs `runs` (default: all) of `obs`; eps: (K,) per run.
 
-        Only the runs in `active` ((K,) bool) draw from their streams, as each would
-        alone; the others (idle until the slowest run ends its phase) hover.
+        Only the runs in `active` ((K,) bool) draw from their streams (`rngs`, one per
+        run of `runs`), as each would alone; the others (idle until the slowest run
+        ends its phase) hover.
         """
         vec, allowed = self._obs(obs)
         if self.policy == "rule":
@@ -247,17 +298,13 @@ class Side:
         random_moves = (weights * allowed).argmax(-1)  # uniform over the allowed moves
         if self.policy == "random":
             return np.where(active[:, None], random_moves, HOVER)
-        q_moves = (
-            self.learner.greedy(self._to_members(vec.astype(np.float32)), self._to_members(allowed))
-            .reshape(K, N)
-            .cpu()
-            .numpy()
-        )
+        q_moves = self._greedy(vec, allowed, slice(0, K) if runs is None else runs)
         explore = explore_u < eps[:, None]
         return np.where(active[:, None], np.where(explore, random_moves, q_moves), HOVER)
 
-    def store(self, runs: np.ndarray, obs, actions, result, final_obs) -> None:
-        """Transitions of the agents that moved, for the runs in `runs` ((K,) bool)."""
+    def store(self, runs: np.ndarray, obs, actions, result, final_obs, first: int = 0) -> None:
+        """Transitions of the agents that moved, for the runs in `runs` ((K,) bool), the
+        runs first .. first + K - 1 of the trainer."""
         info = result.info
         moved = info[f"{self.side}_moved"] & runs[:, None]
         if not moved.any():
@@ -269,13 +316,13 @@ class Side:
         # truncation bootstraps
         terminal = info[f"{self.side}_left"] | result.terminated[:, None]
         k, i = np.nonzero(moved)
-        member = k if self.shared else k * self.n_agents + i
+        member = k + first if self.shared else (k + first) * self.n_agents + i
         self.learner.buffer.add(
             member,
-            vec[k, i].astype(np.float32),
+            self._padded(vec[k, i]),
             actions[k, i],
             reward[k, i],
-            next_vec[k, i].astype(np.float32),
+            self._padded(next_vec[k, i]),
             next_allowed[k, i],
             terminal[k, i],
         )
@@ -284,19 +331,22 @@ class Side:
         """One update for the active runs; returns per-run losses (nan where inactive)."""
         learner = self.learner
         batch = learner.config.batch_size
+        K = len(active_runs)
         per = 1 if self.shared else self.n_agents
         active = np.repeat(active_runs, per) & (learner.buffer.size >= batch)
-        u = np.zeros((len(active_runs), batch * per))
+        u = np.zeros((K, batch * per))
         for k in np.flatnonzero(active_runs):  # only the runs that update draw, as alone
-            u[k] = rngs[k].random(batch * per)
+            n = batch * (1 if self.shared else self.agents[k])  # a run's own agents only
+            u[k, :n] = rngs[k].random(n)
         u = u.reshape(-1, batch)
         if not active.any():
-            return np.full(len(active_runs), np.nan)
-        loss = learner.update(active, u).cpu().numpy().reshape(len(active_runs), per).mean(-1)
+            return np.full(K, np.nan)
+        loss = learner.update(active, u).cpu().numpy().reshape(K, per)
+        loss = loss[:, 0] if self.shared else loss.sum(-1) / self.agents
         if not np.isfinite(loss).all():
             bad = np.flatnonzero(~np.isfinite(loss))
             raise FloatingPointError(f"{self.side} loss is not finite for run(s) {bad.tolist()}")
-        return np.where(active.reshape(len(active_runs), per).any(-1), loss, np.nan)
+        return np.where(active.reshape(K, per).any(-1), loss, np.nan)
 
 
 def _episode_record(
@@ -341,13 +391,20 @@ COMMON_FIELDS = (
 )
 """RunConfig fields that every cell of one Trainer shares (cells differ in env and seeds)."""
 
+TEAM_FIELDS = ("n_pursuers", "n_evaders")
+"""Shape fields in which the cells of one Trainer may differ: each team size plays in a
+`BatchedPursuit` of its own, and all share the learners (see `Side`)."""
+
 
 class Trainer:
     """Runs trained and tested in lockstep: every seed of every cell. See the module docstring.
 
     `run` is one RunConfig (its seeds are the runs) or a sequence of them ("cells":
     configurations x seeds), which must agree on COMMON_FIELDS and whose envs must
-    share the shape fields of `rules.SHAPE_FIELDS`.
+    share the shape fields of `rules.SHAPE_FIELDS` other than the team sizes
+    (TEAM_FIELDS). Runs of one team size are one group, stepped by one `BatchedPursuit`;
+    `members` lists the runs group by group (the cells' order within a group), and
+    every group's runs update together in one ensemble step per lockstep.
     """
 
     def __init__(self, run: RunConfig | Sequence[RunConfig]) -> None:
@@ -362,9 +419,31 @@ class Trainer:
                         f"{getattr(self.cells[0], name)!r}, cell {c} has {getattr(cell, name)!r}"
                     )
         run = self.run = self.cells[0]
-        self.members = [(c, s) for c, cell in enumerate(self.cells) for s in cell.seeds]
-        """(cell index, seed) of each run, in env order."""
+        shape_of = [tuple(getattr(cell.game, f) for f in SHAPE_FIELDS) for cell in self.cells]
+        for c, cell in enumerate(self.cells):
+            for name in SHAPE_FIELDS:
+                if name not in TEAM_FIELDS and getattr(cell.game, name) != getattr(run.game, name):
+                    raise ValueError(
+                        f"cells of one Trainer must share env.{name}: cell 0 has "
+                        f"{getattr(run.game, name)!r}, cell {c} has {getattr(cell.game, name)!r}"
+                    )
+        shapes = list(dict.fromkeys(shape_of))  # in order of first appearance
+        self.members = [
+            (c, s)
+            for shape in shapes
+            for c, cell in enumerate(self.cells)
+            if shape_of[c] == shape
+            for s in cell.seeds
+        ]
+        """(cell index, seed) of each run, group by group: the trainer's run order."""
         self.games = [self.cells[c].game for c, _ in self.members]
+        sizes = [
+            sum(len(cell.seeds) for c, cell in enumerate(self.cells) if shape_of[c] == shape)
+            for shape in shapes
+        ]
+        starts = np.concatenate([[0], np.cumsum(sizes)]).tolist()
+        self.groups = [slice(a, b) for a, b in zip(starts[:-1], starts[1:])]
+        """The runs of each team size, as slices of the run order."""
         self.device = run.torch_device()
         if self.device.type == "cpu":
             torch.set_num_threads(auto_threads(run.torch_threads, len(self.members)))
@@ -373,21 +452,38 @@ class Trainer:
         self.rngs = [rng for rng, _ in streams]
         inits = [init for _, init in streams]
         self.sides = {
-            "pursuer": Side(run, "pursuer", inits, self.device),
-            "evader": Side(run, "evader", [i + 1 for i in inits], self.device),
+            "pursuer": Side(run, "pursuer", inits, self.device, self.games),
+            "evader": Side(run, "evader", [i + 1 for i in inits], self.device, self.games),
         }
         self.K = len(seeds)
         self.records: list[dict] = []
         self.losses: list[dict] = []
         self.phase = "train"
-        self.env: BatchedPursuit | None = None
+        self.envs: list[BatchedPursuit] | None = None
+        """One env per group, built at the first lockstep."""
         self.done_count = np.zeros(self.K, dtype=np.int64)
         self.env_steps = np.zeros(self.K, dtype=np.int64)
-        self.p_return = np.zeros((self.K, run.game.n_pursuers))
-        self.e_return = np.zeros((self.K, run.game.n_evaders))
+        self.p_return = [
+            np.zeros((g.stop - g.start, self.games[g.start].n_pursuers)) for g in self.groups
+        ]
+        self.e_return = [
+            np.zeros((g.stop - g.start, self.games[g.start].n_evaders)) for g in self.groups
+        ]
+        """Each group's running episode returns (runs, agents)."""
         self.recorder = None
         """An optional `trace.EpisodeRecorder`: sees every reset and step (its `select`
-        gets (run index, episode index within the phase); `phase` says which phase)."""
+        gets (run index, episode index within the phase); `phase` says which phase).
+        Only for a trainer of one team size."""
+
+    @property
+    def env(self) -> BatchedPursuit | None:
+        """The env of a trainer of one team size (None before the first lockstep)."""
+        if len(self.groups) > 1:
+            raise ValueError(f"this trainer has {len(self.groups)} team sizes: use envs")
+        return None if self.envs is None else self.envs[0]
+
+    def _build_envs(self) -> list[BatchedPursuit]:
+        return [BatchedPursuit(self.games[g], g.stop - g.start) for g in self.groups]
 
     # -- phases -------------------------------------------------------------------------
     def _start_phase(self, phase: str) -> None:
@@ -395,14 +491,17 @@ class Trainer:
         seeds = [s for _, s in self.members]
         if phase != "train":
             seeds = [test_seed(s) for s in seeds]
-        if self.env is None:
-            self.env = BatchedPursuit(self.games, self.K)
-        self.env.reset(seed=seeds)
+        if self.recorder is not None and len(self.groups) > 1:
+            raise ValueError("episode logging needs a trainer of one team size")
+        if self.envs is None:
+            self.envs = self._build_envs()
+        for g, env in zip(self.groups, self.envs):
+            env.reset(seed=seeds[g])
         if self.recorder is not None:
-            self.recorder.start(self.env)
+            self.recorder.start(self.envs[0])
         self.done_count[:] = 0
-        self.p_return[:] = 0.0
-        self.e_return[:] = 0.0
+        for returns in (*self.p_return, *self.e_return):
+            returns[:] = 0.0
 
     def target(self) -> int:
         return self.run.train_episodes if self.phase == "train" else self.run.test_episodes
@@ -414,7 +513,7 @@ class Trainer:
         """One lockstep. Returns False once every run has finished both phases."""
         if self.phase == "done":
             return False
-        if self.env is None:
+        if self.envs is None:
             self._start_phase("train")
         if (self.done_count >= self.target()).all():
             if self.phase == "train":
@@ -429,30 +528,37 @@ class Trainer:
         return True
 
     def _lockstep(self) -> None:
-        run, env = self.run, self.env
+        run = self.run
         training = self.phase == "train"
         active = self.done_count < self.target()
-        obs = env.obs
-        # act
-        actions = {}
-        eps_now = np.zeros(self.K)
-        for name, side in self.sides.items():
-            eps = np.zeros(self.K)
-            if training and side.learning:
-                eps = run.dqn.epsilon(self.done_count)
-                eps_now = eps
-            actions[name] = side.act(obs, eps, self.rngs, active)
-        # step
-        result = env.step(actions["pursuer"], actions["evader"])
-        if self.recorder is not None:
-            self.recorder.record(env, obs, actions["pursuer"], actions["evader"], result)
+        learning = training and any(side.learning for side in self.sides.values())
+        eps_now = run.dqn.epsilon(self.done_count) if learning else np.zeros(self.K)
+        idle = np.zeros(self.K)
+        eps = {
+            name: eps_now if training and side.learning else idle
+            for name, side in self.sides.items()
+        }
+        # act and step, group by group
+        steps = []
+        for g, env in zip(self.groups, self.envs):
+            obs = env.obs
+            rngs = self.rngs[g]
+            actions = {
+                name: side.act(obs, eps[name][g], rngs, active[g], g)
+                for name, side in self.sides.items()
+            }
+            result = env.step(actions["pursuer"], actions["evader"])
+            if self.recorder is not None:
+                self.recorder.record(env, obs, actions["pursuer"], actions["evader"], result)
+            steps.append((obs, actions, result))
         # store and learn
         if training:
             self.env_steps += active
             ready = active & (self.env_steps >= run.dqn.learning_starts)
             for name, side in self.sides.items():
                 if side.learning:
-                    side.store(active, obs, actions[name], result, result.final_obs)
+                    for g, (obs, actions, result) in zip(self.groups, steps):
+                        side.store(active[g], obs, actions[name], result, result.final_obs, g.start)
                     if ready.any():
                         loss = side.learn(ready, self.rngs)
                         if self.env_steps.max() % 100 == 0:
@@ -464,27 +570,31 @@ class Trainer:
                                 }
                             )
         # record
-        self.p_return += result.pursuer_reward
-        self.e_return += result.evader_reward
-        info = result.info
-        for b in np.flatnonzero(info["done"] & active):
-            self.records.append(
-                _episode_record(
-                    b,
-                    self.members[b][0],
-                    self.members[b][1],
-                    self.phase,
-                    int(self.done_count[b]),
-                    info,
-                    b,
-                    self.p_return,
-                    self.e_return,
-                    eps_now[b],
+        for g, (_, _, result), p_return, e_return in zip(
+            self.groups, steps, self.p_return, self.e_return
+        ):
+            p_return += result.pursuer_reward
+            e_return += result.evader_reward
+            info = result.info
+            for b in np.flatnonzero(info["done"] & active[g]):
+                k = g.start + b
+                self.records.append(
+                    _episode_record(
+                        k,
+                        self.members[k][0],
+                        self.members[k][1],
+                        self.phase,
+                        int(self.done_count[k]),
+                        info,
+                        b,
+                        p_return,
+                        e_return,
+                        eps_now[k],
+                    )
                 )
-            )
-            self.done_count[b] += 1
-        self.p_return[info["done"]] = 0.0
-        self.e_return[info["done"]] = 0.0
+                self.done_count[k] += 1
+            p_return[info["done"]] = 0.0
+            e_return[info["done"]] = 0.0
 
     # -- results ------------------------------------------------------------------------
     def summary(self, phase: str = "test") -> dict:
@@ -544,11 +654,11 @@ class Trainer:
             "learners": learners,
             "rngs": [rng.bit_generator.state for rng in self.rngs],
             "phase": self.phase,
-            "env": None if self.env is None else self.env.snapshot(),
+            "envs": None if self.envs is None else [env.snapshot() for env in self.envs],
             "done_count": self.done_count.copy(),
             "env_steps": self.env_steps.copy(),
-            "p_return": self.p_return.copy(),
-            "e_return": self.e_return.copy(),
+            "p_return": [r.copy() for r in self.p_return],
+            "e_return": [r.copy() for r in self.e_return],
             "records": list(self.records),
             "losses": list(self.losses),
         }
@@ -585,13 +695,22 @@ class Trainer:
         for rng, st in zip(self.rngs, state["rngs"]):
             rng.bit_generator.state = st
         self.phase = state["phase"]
-        if state["env"] is not None:
-            self.env = BatchedPursuit(self.games, self.K)
-            self.env.restore(state["env"])
+        if "env" in state:  # written before trainers held several team sizes: one group
+            env = state["env"]
+            state = {
+                **state,
+                "envs": None if env is None else [env],
+                "p_return": [state["p_return"]],
+                "e_return": [state["e_return"]],
+            }
+        if state["envs"] is not None:
+            self.envs = self._build_envs()
+            for env, snap in zip(self.envs, state["envs"], strict=True):
+                env.restore(snap)
         self.done_count = state["done_count"].copy()
         self.env_steps = state["env_steps"].copy()
-        self.p_return = state["p_return"].copy()
-        self.e_return = state["e_return"].copy()
+        self.p_return = [r.copy() for r in state["p_return"]]
+        self.e_return = [r.copy() for r in state["e_return"]]
         self.records = list(state["records"])
         self.losses = list(state["losses"])
 

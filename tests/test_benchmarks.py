@@ -36,6 +36,10 @@ def test_benchmark_options_parse():
     assert load("train_throughput").parse_args(["--threads", "1"]).threads == 1
     assert load("render_throughput").parse_args(["--quick"]).quick
     assert load("sweep_throughput").parse_args(["--seconds", "3"]).seconds == 3.0
+    assert load("sweep_throughput").parse_args(["--end-to-end", "4,2"]).end_to_end == "4,2"
+    for bad in (["--end-to-end", "4"], ["--end-to-end", "4,0"], ["--end-to-end-only"]):
+        with pytest.raises(SystemExit):
+            load("sweep_throughput").parse_args(bad)
 
 
 def test_the_shared_helpers_format_figures_and_verdicts():

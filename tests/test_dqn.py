@@ -15,6 +15,7 @@ import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from crs_mujoco import dqn as dqn_module
 from crs_mujoco.dqn import (
     DQNConfig,
     EnsembleMLP,
@@ -132,6 +133,55 @@ def test_ensemble_init_depends_on_the_seed_and_is_bounded_like_linear():
     for fan_in, w, bias in zip((4, 32), a.weights, a.biases):
         bound = 1 / math.sqrt(fan_in)
         assert w.abs().max() <= bound and bias.abs().max() <= bound
+
+
+def test_a_narrower_member_is_the_member_built_alone_padded_with_zero_rows():
+    seeds, widths = [5, 7, 9], [6, 4, 1]
+    ensemble = EnsembleMLP(seeds, 6, 9, (16,), in_dims=widths)
+    x = torch.randn(3, 10, 6, generator=torch.Generator().manual_seed(0))
+    for m, (seed, d) in enumerate(zip(seeds, widths)):
+        alone = EnsembleMLP([seed], d, 9, (16,))
+        w0 = ensemble.weights[0][m]
+        assert torch.equal(w0[:d], alone.weights[0][0])  # drawn with its own fan-in
+        assert torch.equal(w0[d:], torch.zeros(6 - d, 16))
+        for layer in range(2):
+            assert torch.equal(ensemble.biases[layer][m], alone.biases[layer][0])
+        assert torch.equal(ensemble.weights[1][m], alone.weights[1][0])
+        padded = torch.cat([x[m : m + 1, :, :d], torch.zeros(1, 10, 6 - d)], -1)
+        torch.testing.assert_close(
+            ensemble(padded, slice(m, m + 1))[0], alone(x[m : m + 1, :, :d])[0], rtol=0, atol=1e-6
+        )
+
+
+def test_zero_rows_of_a_narrower_member_stay_zero_under_updates():
+    learner = SideLearner(
+        DQNConfig(batch_size=4, buffer_size=16), [1, 2], 5, 9, torch.device("cpu"), [5, 3]
+    )
+    rng = np.random.default_rng(0)
+    obs = rng.random((16, 5), dtype=np.float32)
+    obs[8:, 3:] = 0.0  # member 1's observations, zero-padded from 3 to 5
+    member = np.repeat([0, 1], 8)
+    learner.buffer.add(
+        member,
+        obs,
+        rng.integers(0, 9, 16),
+        rng.random(16),
+        obs,
+        np.ones((16, 9), bool),
+        np.zeros(16, bool),
+    )
+    for _ in range(5):
+        learner.update(np.ones(2, bool), rng.random((2, 4)))
+    w0 = learner.online.weights[0]
+    assert torch.equal(w0[1, 3:], torch.zeros(2, 64))
+    assert not torch.equal(w0[0, 3:], torch.zeros(2, 64))  # a full-width member uses its rows
+
+
+def test_member_widths_are_checked():
+    with pytest.raises(ValueError, match="in_dims must give 2 input widths in 1..6"):
+        EnsembleMLP([1, 2], 6, 9, (8,), in_dims=[6, 7])
+    with pytest.raises(ValueError, match="in_dims must give 2 input widths"):
+        EnsembleMLP([1, 2], 6, 9, (8,), in_dims=[6])
 
 
 def test_ensemble_members_do_not_share_gradients():
@@ -409,6 +459,39 @@ def test_update_moves_only_the_active_members_weights():
         assert torch.equal(p[0], b[0])
     assert not torch.equal(ln.online.biases[0][1], before[1][1])
     assert ln.updates.tolist() == [0, 1]
+
+
+@pytest.mark.parametrize("double", [False, True])
+def test_an_update_of_the_active_members_alone_equals_the_full_update(monkeypatch, double):
+    cfg = DQNConfig(hidden=(8,), batch_size=4, buffer_size=32, target_sync=3, double=double)
+    rng = np.random.default_rng(1)
+    member = np.repeat(np.arange(5), 6)
+    data = (
+        rng.random((30, 3), dtype=np.float32),
+        rng.integers(0, 9, 30),
+        rng.random(30),
+        rng.random((30, 3), dtype=np.float32),
+        rng.random((30, 9)) < 0.6,
+        rng.random(30) < 0.2,
+    )
+    actives = [rng.random(5) < 0.5 for _ in range(8)] + [np.ones(5, bool)]
+    uniforms = [rng.random((5, 4)) for _ in actives]
+    results = []
+    for below in (0.0, 2.0):  # never / always the active members alone
+        monkeypatch.setattr(dqn_module, "SUBSET_BELOW", below)
+        ln = SideLearner(cfg, [3, 4, 5, 6, 7], 3, 9, torch.device("cpu"))
+        ln.buffer.add(member, *data)
+        losses = [ln.update(a, u) for a, u in zip(actives, uniforms)]
+        results.append((losses, [p.detach().clone() for p in ln.online.parameters()], ln))
+    (la, wa, a), (lb, wb, b) = results
+    for x, y in zip(la, lb):
+        torch.testing.assert_close(x, y, rtol=0, atol=1e-7)
+    for x, y in zip(wa, wb):
+        torch.testing.assert_close(x, y, rtol=0, atol=1e-7)
+    for x, y in zip(a.target.parameters(), b.target.parameters()):
+        torch.testing.assert_close(x, y, rtol=0, atol=1e-7)
+    assert a.updates.tolist() == b.updates.tolist()
+    assert torch.equal(a.optim.step_count, b.optim.step_count)
 
 
 def test_update_matches_a_reference_computation_with_hidden_layers():

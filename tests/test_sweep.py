@@ -1,5 +1,6 @@
 """Sweeps: grid expansion, atomic rows, resume, refusals, the local and Ray backends."""
 
+import dataclasses
 import json
 import shutil
 
@@ -109,16 +110,33 @@ def test_quick_takes_the_ends_of_each_axis():
     assert {c.run.train_episodes for c in cells} == {sweep.QUICK["train_episodes"]}
 
 
-def test_chunks_batch_one_shape_and_respect_max_runs():
+def test_chunks_batch_team_sizes_together_and_respect_max_runs():
     cells = sweep.expand(["delay"], "walled")
     chunks = sweep.chunks(cells, [0, 1, 2], max_runs=25)
     assert sum(len(ch.members) for ch in chunks) == 360
+    assert len(chunks) == 15  # 360 runs in even chunks of at most 25: 15 of 24
     for ch in chunks:
-        assert len(ch.members) <= 25
-        assert len({(c.run.env.n_pursuers, c.run.env.n_evaders) for c, _ in ch.members}) == 1
+        assert len(ch.members) == 24
+    teams = {(c.run.env.n_pursuers, c.run.env.n_evaders) for c, _ in chunks[0].members}
+    assert len(teams) > 1, "a chunk holds several team sizes"
     assert [ch.chunk_id for ch in chunks] == [
         ch.chunk_id for ch in sweep.chunks(cells, [0, 1, 2], max_runs=25)
     ]
+    (whole,) = sweep.chunks(cells, [0])  # the whole grid at one seed: one Trainer
+    assert len(whole.members) == 120
+    split = sweep.chunks(cells, [0], split_teams=True)  # one chunk per team size
+    assert [len(ch.members) for ch in split] == [20] * 6
+    for ch in split:
+        assert len({(c.run.env.n_pursuers, c.run.env.n_evaders) for c, _ in ch.members}) == 1
+
+
+def test_chunks_split_what_one_trainer_cannot_batch():
+    cells = sweep.expand(["delay"], "walled", quick=True)
+    other = [
+        dataclasses.replace(c, run=dataclasses.replace(c.run, train_episodes=7)) for c in cells
+    ]
+    chunks = sweep.chunks(cells + other, [0])
+    assert [len(ch.members) for ch in chunks] == [len(cells), len(cells)]
 
 
 # -- bad input ------------------------------------------------------------------------
@@ -271,9 +289,10 @@ def test_quick_sweep_from_the_command_line(tmp_path, capsys):
 
 def test_shards_split_a_grid_into_disjoint_rows(tiny, tmp_path):
     out = tmp_path / "sw"
-    a = sweep.run_sweep([tiny], out, setting="walled", progress=False, shard=(0, 2))
+    kw = dict(setting="walled", progress=False, max_runs=2)  # two chunks of two runs
+    a = sweep.run_sweep([tiny], out, shard=(0, 2), **kw)
     first = set(rows_of(out))
-    b = sweep.run_sweep([tiny], out, setting="walled", progress=False, shard=(1, 2))
-    assert a["new_rows"] == 2 and b["new_rows"] == 2  # two chunks: 1 and 2 pursuers
+    b = sweep.run_sweep([tiny], out, shard=(1, 2), **kw)
+    assert a["new_rows"] == 2 and b["new_rows"] == 2
     assert len(rows_of(out)) == 4 and len(first) == 2
     assert sweep.run_sweep([tiny], out, setting="walled", progress=False)["new_rows"] == 0

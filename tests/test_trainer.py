@@ -295,9 +295,9 @@ def test_test_phase_is_greedy_and_does_not_learn():
     for name, side in trainer.sides.items():
         act = side.act
 
-        def logged_act(obs, eps, rngs, active, act=act, name=name):
+        def logged_act(obs, eps, rngs, active, runs, act=act, name=name):
             calls.append((trainer.phase, name, eps.copy()))
-            return act(obs, eps, rngs, active)
+            return act(obs, eps, rngs, active, runs)
 
         side.act = logged_act
         update = side.learner.update
@@ -427,6 +427,86 @@ def test_runs_in_a_batch_equal_runs_alone_against_a_random_opponent(pursuer, eva
         alone = run_to_end(Trainer(dataclasses.replace(run, seeds=(seed,))))
         mine = [r for r in batch.records if r["seed"] == seed]
         assert without_run(mine) == without_run(alone.records)
+
+
+def _teams(evader="crs-dqn", share_network=True) -> list[RunConfig]:
+    """Cells of three team sizes, in an order that interleaves them."""
+    dqn = dataclasses.replace(SMALL_DQN, share_network=share_network)
+    base = dataclasses.replace(SMALL, dqn=dqn, evader_policy=evader)
+
+    def cell(n_pursuers, n_evaders, seeds, **env):
+        game = dataclasses.replace(SMALL_ENV, n_pursuers=n_pursuers, n_evaders=n_evaders, **env)
+        return dataclasses.replace(base, env=game, seeds=seeds)
+
+    return [cell(2, 1, (0, 1)), cell(3, 2, (0,)), cell(1, 1, (2,)), cell(2, 1, (4,), tau=3)]
+
+
+def without_run_and_cell(records: list[dict]) -> list[dict]:
+    return [{k: v for k, v in r.items() if k not in ("run", "cell")} for r in records]
+
+
+def test_a_trainer_groups_its_runs_by_team_size_in_order_of_first_appearance():
+    trainer = Trainer(_teams())
+    assert trainer.members == [(0, 0), (0, 1), (3, 4), (1, 0), (2, 2)]
+    assert trainer.groups == [slice(0, 3), slice(3, 4), slice(4, 5)]
+    assert [trainer.games[g.start].n_pursuers for g in trainer.groups] == [2, 3, 1]
+    with pytest.raises(ValueError, match="3 team sizes: use envs"):
+        _ = trainer.env
+    trainer.advance()
+    assert [env.num_envs for env in trainer.envs] == [3, 1, 1]
+
+
+@pytest.mark.parametrize(
+    "evader, share_network",
+    [("rule", True), ("crs-dqn", True), ("crs-dqn", False)],
+    ids=["vs-rule", "vs-crs-dqn", "vs-crs-dqn-per-agent"],
+)
+def test_runs_of_several_team_sizes_in_one_trainer_equal_runs_alone(evader, share_network):
+    cells = _teams(evader, share_network)
+    batch = run_to_end(Trainer(cells))
+    side = batch.sides["pursuer"]
+    for k, (c, seed) in enumerate(batch.members):
+        cell = dataclasses.replace(cells[c], seeds=(seed,))
+        alone = run_to_end(Trainer(cell))
+        mine = [r for r in batch.records if r["run"] == k]
+        assert without_run_and_cell(mine) == without_run_and_cell(alone.records)
+        n = cell.env.n_pursuers
+        width = cell.env.pursuer_obs_dim
+        per = 1 if share_network else side.n_agents
+        a = list(alone.sides["pursuer"].learner.online.parameters())
+        b = [
+            p[k * per : k * per + (1 if share_network else n)]
+            for p in side.learner.online.parameters()
+        ]
+        torch.testing.assert_close(a[0], b[0][:, :width], rtol=0, atol=1e-6)
+        assert not b[0][:, width:].any(), "a narrower run's padding rows left zero"
+        for pa, pb in zip(a[1:], b[1:]):
+            torch.testing.assert_close(pa, pb, rtol=0, atol=1e-6)
+
+
+def test_a_trainer_of_several_team_sizes_resumes_exactly():
+    cells = _teams()
+    whole = run_to_end(Trainer(cells))
+    part = Trainer(cells)
+    while len(part.records) < 6:
+        assert part.advance()
+    resumed = Trainer(cells)
+    resumed.load_state_dict(_round_trip(part.state_dict()))
+    run_to_end(resumed)
+    assert resumed.records == whole.records
+
+
+def test_cells_differing_in_a_shape_field_other_than_the_teams_are_refused():
+    other = dataclasses.replace(SMALL, env=dataclasses.replace(SMALL_ENV, arena_size=(40, 40)))
+    with pytest.raises(ValueError, match=r"must share env.arena_size: cell 0 has \(30, 30\)"):
+        Trainer([SMALL, other])
+
+
+def test_episode_logging_needs_one_team_size():
+    trainer = Trainer(_teams())
+    trainer.recorder = object()  # never reached: refused before the first episode
+    with pytest.raises(ValueError, match="episode logging needs a trainer of one team size"):
+        trainer.advance()
 
 
 def _round_trip(state: dict) -> dict:
