@@ -22,10 +22,9 @@ chunk have equal episode lengths).
 With `--end-to-end E,T` it also sweeps the whole grid for real at a reduced protocol (E
 training + T test episodes per run, every chunk trained and tested to its end through
 `sweep.train_chunk`, the lockstep waiting for each chunk's slowest run included), twice
-side by side: cut into chunks of one team size each (`sweep.chunks(split_teams=True)`,
-how sweeps were cut before one Trainer held several team sizes) and cut as
-`crs-mujoco sweep` cuts it now (team sizes batched together), and prints the wall times
-and their ratio. `--end-to-end-only` skips the windows.
+side by side: cut into chunks of one team size each (`crs-mujoco sweep`'s default) and
+with the team sizes batched together (`--mix-teams`), and prints the wall times and
+their ratio. `--end-to-end-only` skips the windows.
 
 Run:  MUJOCO_GL=egl .venv/bin/python benchmarks/sweep_throughput.py [--setting walled]
       [--seconds 20] [--lengths-from analysis/results/section5/rows.jsonl.gz] [--json PATH]
@@ -111,8 +110,8 @@ def end_to_end(sweep, setting: str, train: int, test: int, threads: int) -> dict
             for c in cells
         ]
     out = {"train_episodes": train, "test_episodes": test, "cells": len(cells)}
-    for name, split in (("one team size a chunk", True), ("team sizes together", False)):
-        cut = sweep.chunks(cells, [0], split_teams=split)
+    for name, mix in (("one team size a chunk", False), ("team sizes together", True)):
+        cut = sweep.chunks(cells, [0], mix_teams=mix)
         t0 = time.perf_counter()
         steps = sum(sweep.train_chunk(ch, set(), lambda row: None) for ch in cut)
         wall = time.perf_counter() - t0
@@ -152,7 +151,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
                 f"| {name} | {len(r['chunks'])} ({', '.join(map(str, r['chunks']))} runs) | "
                 f"{r['wall_s'] / 60:.2f} min | {r['env_steps']:,} | {fmt_rate(r['rate'])} |"
             )
-        print(f"\nteam sizes together: {e2e['speedup']:.2f}x faster end to end")
+        print(f"\nteam sizes together: {e2e['speedup']:.2f}x the speed of one team size a chunk")
         if args.end_to_end_only:
             if args.json:
                 Path(args.json).write_text(json.dumps({"end_to_end": e2e}, indent=2) + "\n")

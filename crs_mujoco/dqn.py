@@ -27,9 +27,11 @@ import numpy as np
 import torch
 
 LOSSES = ("mse", "huber")
-SUBSET_BELOW = 0.75
+SUBSET_BELOW = 0.25
 """An update computes only its active members when fewer than this fraction are active
-(gathering their weights costs less than computing the idle ones)."""
+(runs done with their phase wait for the slowest). Measured at 220 members on 2 CPU
+threads: 10% active 13 ms alone against 22 ms for all members, 30% 20 against 23, 50%
+and more no gain (gathering the weights costs what the idle members would)."""
 
 
 @dataclass(frozen=True)
@@ -365,8 +367,8 @@ class SideLearner:
         """One update of every active member. uniforms: (M, batch) for sampling.
 
         Returns the (M,) per-member losses (0 for inactive members). Where fewer than
-        SUBSET_BELOW of the members are active (runs done with their phase wait for the
-        slowest), only the active ones are computed; the numbers are the same either way.
+        SUBSET_BELOW of the members are active, only the active ones are computed; the
+        numbers are the same either way.
         """
         cfg = self.config
         M = len(active)

@@ -14,9 +14,9 @@ the paper's literal rules and the walled arena), times the seeds. A cell is one
 configuration (a `RunConfig` without seeds); its id is a hash of that configuration, so
 the same configuration reached from two presets is one cell, trained once.
 
-Running: cells are grouped by what one `Trainer` can batch (the env shape fields of
-`rules.SHAPE_FIELDS` other than the team sizes, and the run fields of
-`trainer.COMMON_FIELDS`; one Trainer holds several team sizes), and each group's
+Running: cells are grouped by what one `Trainer` batches (the env shape fields of
+`rules.SHAPE_FIELDS` and the run fields of `trainer.COMMON_FIELDS`; with `mix_teams`
+the team sizes are not split, since one Trainer can hold several), and each group's
 (cell, seed) runs are cut into chunks of at most `max_runs`, each trained and tested in
 lockstep by one Trainer. A run's row is written (atomically, `DIR/rows/<cell>-s<seed>.json`)
 as soon as its test episodes are done. `DIR/grid.json` describes the grid; a sweep
@@ -67,6 +67,14 @@ QUICK = {"train_episodes": 4, "test_episodes": 4}
 QUICK_DQN = {"learning_starts": 100, "eps_decay_episodes": 2}
 MAX_RUNS = 220
 """Runs per Trainer (the batch size measured in benchmarks/train_throughput.py)."""
+MIX_TEAMS_NOTE = (
+    "On the 2-core CPU the whole walled grid at one seed (20 + 10 episodes a run) took 117 s "
+    "in chunks of one team size (6, of 20-58 runs) and 140 s mixed (2 chunks of 111): each "
+    "lockstep steps the env of every team size one after another, and the updates gain "
+    "little from the larger batch. Mixing is meant for a device whose lockstep costs its "
+    "kernel launches rather than its arithmetic (a GPU; not measured yet)."
+)
+"""benchmarks/sweep_throughput.py --end-to-end 20,10, side by side in one run."""
 ID_EXCLUDED = ("seeds", "device", "torch_threads", "checkpoint_every")
 """RunConfig fields that do not define a cell (where and how fast it runs)."""
 ROW_FORMAT = 1
@@ -238,13 +246,13 @@ def expand(
     return list(cells.values())
 
 
-def group_key(run, split_teams: bool = False) -> str:
-    """Cells with equal keys can share one Trainer (`split_teams`: only of one team size)."""
+def group_key(run, mix_teams: bool = False) -> str:
+    """Cells with equal keys share a Trainer: of one team size, or of any with `mix_teams`."""
     from crs_mujoco.rules import SHAPE_FIELDS
     from crs_mujoco.trainer import COMMON_FIELDS, TEAM_FIELDS
 
     game = run.game
-    fields = [f for f in SHAPE_FIELDS if split_teams or f not in TEAM_FIELDS]
+    fields = [f for f in SHAPE_FIELDS if not (mix_teams and f in TEAM_FIELDS)]
     shape = {name: getattr(game, name) for name in fields}
     common = {name: getattr(run, name) for name in COMMON_FIELDS}
     common["dqn"] = dataclasses.asdict(common["dqn"])
@@ -267,21 +275,21 @@ def chunks(
     cells: Sequence[Cell],
     seeds: Sequence[int],
     max_runs: int = MAX_RUNS,
-    split_teams: bool = False,
+    mix_teams: bool = False,
 ) -> list[Chunk]:
     """The grid's runs cut into Trainer-sized chunks of one group each, evenly sized.
 
     The cut depends on the grid and the seeds only (not on what is finished), so a
-    resumed sweep finds its chunks' checkpoints again. `split_teams` gives every team
-    size chunks of its own (how sweeps were cut before one Trainer held several; for
-    comparisons).
+    resumed sweep finds its chunks' checkpoints again. Each team size has chunks of its
+    own, unless `mix_teams` (one Trainer then holds several team sizes: fewer, larger
+    chunks, each lockstep stepping an env per team size; see MIX_TEAMS_NOTE).
     """
     if max_runs < 1:
         raise ValueError(f"max_runs={max_runs} must be >= 1")
     groups: dict[str, list[tuple[Cell, int]]] = {}
     for cell in cells:
         for seed in seeds:
-            groups.setdefault(group_key(cell.run, split_teams), []).append((cell, seed))
+            groups.setdefault(group_key(cell.run, mix_teams), []).append((cell, seed))
     out = []
     for members in groups.values():
         n = math.ceil(len(members) / max_runs)
@@ -519,6 +527,7 @@ def run_sweep(
     checkpoint_minutes: float = 10.0,
     progress: bool = True,
     shard: tuple[int, int] = (0, 1),
+    mix_teams: bool = False,
 ) -> dict:
     """Expand, train and test every missing (cell, seed) of the grid into `out`; a summary.
 
@@ -550,7 +559,7 @@ def run_sweep(
         raise ValueError(f"--shard {index}/{count} is invalid: expected I/N with 0 <= I < N")
     work = [
         ch
-        for i, ch in enumerate(chunks(cells, seed_list, max_runs))
+        for i, ch in enumerate(chunks(cells, seed_list, max_runs, mix_teams))
         if i % count == index and any((c.cell_id, s) not in done for c, s in ch.members)
     ]
     ray = _connect_ray(ray_address) if backend == "ray" and work else None
@@ -692,6 +701,11 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         metavar="I/N",
         help="train only chunks I, I+N, I+2N, ... (N processes splitting one grid; default 0/1)",
     )
+    sw.add_argument(
+        "--mix-teams",
+        action="store_true",
+        help="batch every team size in one Trainer (for GPUs; slower on a small CPU)",
+    )
     sw.add_argument("--out", required=True, help="sweep folder (grid.json, rows/)")
     sw.add_argument("--quiet", action="store_true", help="no progress bar")
     sw.set_defaults(func=cmd_sweep)
@@ -720,6 +734,7 @@ def cmd_sweep(args: argparse.Namespace) -> Path:
             checkpoint_minutes=args.checkpoint_minutes,
             progress=not args.quiet,
             shard=shard,
+            mix_teams=args.mix_teams,
         )
     except (TypeError, ValueError) as err:
         raise SystemExit(f"error: {err}") from None

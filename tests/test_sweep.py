@@ -112,7 +112,7 @@ def test_quick_takes_the_ends_of_each_axis():
 
 def test_chunks_batch_team_sizes_together_and_respect_max_runs():
     cells = sweep.expand(["delay"], "walled")
-    chunks = sweep.chunks(cells, [0, 1, 2], max_runs=25)
+    chunks = sweep.chunks(cells, [0, 1, 2], max_runs=25, mix_teams=True)
     assert sum(len(ch.members) for ch in chunks) == 360
     assert len(chunks) == 15  # 360 runs in even chunks of at most 25: 15 of 24
     for ch in chunks:
@@ -120,11 +120,11 @@ def test_chunks_batch_team_sizes_together_and_respect_max_runs():
     teams = {(c.run.env.n_pursuers, c.run.env.n_evaders) for c, _ in chunks[0].members}
     assert len(teams) > 1, "a chunk holds several team sizes"
     assert [ch.chunk_id for ch in chunks] == [
-        ch.chunk_id for ch in sweep.chunks(cells, [0, 1, 2], max_runs=25)
+        ch.chunk_id for ch in sweep.chunks(cells, [0, 1, 2], max_runs=25, mix_teams=True)
     ]
-    (whole,) = sweep.chunks(cells, [0])  # the whole grid at one seed: one Trainer
+    (whole,) = sweep.chunks(cells, [0], mix_teams=True)  # the grid at one seed: one Trainer
     assert len(whole.members) == 120
-    split = sweep.chunks(cells, [0], split_teams=True)  # one chunk per team size
+    split = sweep.chunks(cells, [0])  # by default one team size a chunk
     assert [len(ch.members) for ch in split] == [20] * 6
     for ch in split:
         assert len({(c.run.env.n_pursuers, c.run.env.n_evaders) for c, _ in ch.members}) == 1
@@ -135,7 +135,7 @@ def test_chunks_split_what_one_trainer_cannot_batch():
     other = [
         dataclasses.replace(c, run=dataclasses.replace(c.run, train_episodes=7)) for c in cells
     ]
-    chunks = sweep.chunks(cells + other, [0])
+    chunks = sweep.chunks(cells + other, [0], mix_teams=True)
     assert [len(ch.members) for ch in chunks] == [len(cells), len(cells)]
 
 
@@ -275,6 +275,21 @@ def test_ray_backend_gives_the_local_rows(tiny, tmp_path):
         assert sweep.result_part(a[name]) == sweep.result_part(b[name])
 
 
+def test_team_sizes_batched_together_give_the_rows_of_team_sizes_apart(tiny, tmp_path):
+    apart = tmp_path / "apart"
+    a = sweep.run_sweep([tiny], apart, setting="walled", progress=False)
+    together = tmp_path / "together"
+    cli_main(
+        ["sweep", tiny, "--setting", "walled", "--mix-teams", "--quiet", "--out", str(together)]
+    )
+    assert a["chunks"] == 2  # one per team size
+    rows_a, rows_b = rows_of(apart), rows_of(together)
+    assert sorted(rows_a) == sorted(rows_b) and len(rows_a) == 4
+    assert {row["chunk"]["runs"] for row in rows_b.values()} == {4}  # one Trainer, two team sizes
+    for name in rows_a:
+        assert sweep.result_part(rows_a[name]) == sweep.result_part(rows_b[name])
+
+
 @pytest.mark.slow
 def test_quick_sweep_from_the_command_line(tmp_path, capsys):
     out = tmp_path / "quick"
@@ -289,10 +304,9 @@ def test_quick_sweep_from_the_command_line(tmp_path, capsys):
 
 def test_shards_split_a_grid_into_disjoint_rows(tiny, tmp_path):
     out = tmp_path / "sw"
-    kw = dict(setting="walled", progress=False, max_runs=2)  # two chunks of two runs
-    a = sweep.run_sweep([tiny], out, shard=(0, 2), **kw)
+    a = sweep.run_sweep([tiny], out, setting="walled", progress=False, shard=(0, 2))
     first = set(rows_of(out))
-    b = sweep.run_sweep([tiny], out, shard=(1, 2), **kw)
-    assert a["new_rows"] == 2 and b["new_rows"] == 2
+    b = sweep.run_sweep([tiny], out, setting="walled", progress=False, shard=(1, 2))
+    assert a["new_rows"] == 2 and b["new_rows"] == 2  # two chunks: 1 and 2 pursuers
     assert len(rows_of(out)) == 4 and len(first) == 2
     assert sweep.run_sweep([tiny], out, setting="walled", progress=False)["new_rows"] == 0
