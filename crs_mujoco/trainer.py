@@ -52,8 +52,8 @@ TEST_SEED_OFFSET = 1_000_003
 
 AUTO_THREADS_MIN_RUNS = 8
 """With torch_threads=0, batches of at least this many runs use every core. Measured on
-the quiet 2-core machine, walled arena, 2 threads against 1: K = 8 and 16 train 10-40%
-faster, K = 20-58 (the sweep's chunks) 13-44%, K = 220 30-50%; a single run is within
+the quiet 2-core machine, walled arena, 2 threads against 1: K = 8 and 16 train 9-39%
+faster, K = 20-58 (the sweep's chunks) 13-28%, K = 220 48%; a single run is within
 noise (+-10%). On a machine loaded by other jobs set torch_threads=1."""
 
 
