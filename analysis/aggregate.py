@@ -333,8 +333,12 @@ def analyze(
     replicates: int = BOOTSTRAP,
     seed: int = 0,
     figures: bool = True,
+    experiments: Sequence[str] | None = None,
 ) -> dict:
-    """Rows -> out/{rows.jsonl.gz, table.csv, table.md, verdicts.json, verdicts.md, figures/}."""
+    """Rows -> out/{rows.jsonl.gz, table.csv, table.md, verdicts.json, verdicts.md, figures/}.
+
+    `experiments`: only these experiments' points (a cell shared with another
+    experiment counts in the named ones alone); all rows are still consolidated."""
     from analysis import verdicts as verdicts_mod
     from crs_mujoco.records import atomic_write, write_json
 
@@ -343,6 +347,15 @@ def analyze(
     if not rows:
         raise ValueError(f"no result rows in {[str(s) for s in sources]}")
     pts = points(rows)
+    if experiments is not None:
+        unknown = sorted(set(experiments) - set(EXPERIMENTS))
+        if unknown:
+            raise ValueError(
+                f"unknown experiment(s) {unknown}: expected names among {sorted(EXPERIMENTS)}"
+            )
+        pts = [p for p in pts if p.experiment in experiments]
+        if not pts:
+            raise ValueError(f"the rows hold no point of the experiments {list(experiments)}")
     bootstrap(pts, replicates, seed)
     tab = table(pts)
     if not any(Path(s).resolve() == (out / "rows.jsonl.gz").resolve() for s in sources):
@@ -384,6 +397,12 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     ap.add_argument("--bootstrap", type=int, default=BOOTSTRAP, help="bootstrap replicates")
     ap.add_argument("--seed", type=int, default=0, help="seed of the bootstrap generator")
     ap.add_argument("--no-figures", action="store_true", help="table and verdicts only")
+    ap.add_argument(
+        "--experiments",
+        default=None,
+        metavar="NAME,...",
+        help=f"only these experiments (of {', '.join(EXPERIMENTS)}; default all)",
+    )
     return ap.parse_args(argv)
 
 
@@ -398,6 +417,7 @@ def main(argv: Sequence[str] | None = None) -> Path:
             args.bootstrap,
             args.seed,
             not args.no_figures,
+            None if args.experiments is None else args.experiments.split(","),
         )
     except ValueError as err:
         raise SystemExit(f"error: {err}") from None

@@ -385,6 +385,9 @@ def markdown(claims: dict, meta: dict) -> str:
             continue
         lines += ["", f"## {c['claim']}", ""]
         panels = c["panels"]
+        if not panels:
+            lines.append("No panel: the rows hold none of this claim's experiment.")
+            continue
         stat_keys = [k for k in panels[0] if k not in ("setting", "scenario", "team", "verdict")]
         lines.append("| setting | scenario | team | " + " | ".join(stat_keys) + " | verdict |")
         lines.append("|---" * (4 + len(stat_keys)) + "|")

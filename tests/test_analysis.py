@@ -287,3 +287,33 @@ def test_missing_sources_are_clear_errors(tmp_path):
     (tmp_path / "empty").mkdir()
     with pytest.raises(SystemExit, match="neither a sweep folder"):
         aggregate.main([str(tmp_path / "empty"), "--out", str(tmp_path / "o")])
+
+
+def test_one_experiment_alone_and_claims_without_panels(tmp_path):
+    src = tmp_path / "sweep.jsonl.gz"
+    rows = synthetic_sweep()
+    aggregate.write_rows(src, rows)
+    out = tmp_path / "delay"
+    aggregate.main([str(src), "--out", str(out), "--bootstrap", "200", "--experiments", "delay"])
+    table = (out / "table.csv").read_text().splitlines()
+    assert len(table) == 1 + len([p for p in aggregate.points(rows) if p.experiment == "delay"])
+    claims = json.loads((out / "verdicts.json").read_text())["claims"]
+    assert claims["delay_monotone"]["per_setting"]["walled"]["verdict"] == "supported"
+    assert "radius_interior_peak" not in claims and "baselines" not in claims
+    # a claim whose experiment has points but no whole panel (two rd only) says so
+    two_rd = [
+        r
+        for r in rows
+        if "delay" in r["experiments"] or r["axes"].get("radius", {}).get("x") in (10, 20)
+    ]
+    part = tmp_path / "part.jsonl.gz"
+    aggregate.write_rows(part, two_rd)
+    result = aggregate.analyze([part], tmp_path / "part", 200, 0, False, ["delay", "radius"])
+    assert result["claims"]["radius_interior_peak"]["panels"] == []
+    text = (tmp_path / "part" / "verdicts.md").read_text()
+    assert "No panel: the rows hold none of this claim's experiment." in text
+    figs = sorted(p.name for p in (out / "figures").glob("*.png"))
+    assert "fig09_delay_walled.png" in figs
+    assert all(name.startswith(("fig09_delay_", "fig10_delay_")) for name in figs), figs
+    with pytest.raises(SystemExit, match=r"unknown experiment\(s\) \['dealy'\]"):
+        aggregate.main([str(src), "--out", str(out), "--experiments", "dealy"])
