@@ -1,8 +1,9 @@
 """CRS-DQN training and evaluation of many independent runs in lockstep.
 
-A run is one configuration and one seed. `train` advances K runs of one `EnvConfig`
-together: env k of one `BatchedPursuit` is run k, and the Q-networks of all runs are
-`dqn.EnsembleMLP` members, so one env step and one update step serve every run. Each
+A run is one configuration and one seed. A `Trainer` advances K runs together: the
+runs of each team size are the envs of one `BatchedPursuit`, and the Q-networks of all
+runs are `dqn.EnsembleMLP` members, so one env step per team size and one update step
+serve every run. Each
 run has its own random streams (start positions, exploration, replay sampling), so a
 run trained in a batch makes the same draws as the run trained alone; see README
 ("Many runs at once") for what is and is not bitwise identical.
