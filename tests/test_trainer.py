@@ -496,6 +496,23 @@ def test_a_trainer_of_several_team_sizes_resumes_exactly():
     assert resumed.records == whole.records
 
 
+def test_a_checkpoint_of_the_one_env_format_still_resumes():
+    # written before a Trainer held several team sizes: "env" and (K, N) return arrays
+    run = dataclasses.replace(SMALL, evader_policy="crs-dqn", seeds=(0, 3))
+    whole = run_to_end(Trainer(run))
+    part = Trainer(run)
+    while len(part.records) < 3:
+        assert part.advance()
+    state = _round_trip(part.state_dict())
+    (snap,) = state.pop("envs")
+    (p_return,), (e_return,) = state["p_return"], state["e_return"]
+    state.update(env=snap, p_return=p_return, e_return=e_return)
+    resumed = Trainer(run)
+    resumed.load_state_dict(state)
+    run_to_end(resumed)
+    assert resumed.records == whole.records
+
+
 def test_cells_differing_in_a_shape_field_other_than_the_teams_are_refused():
     other = dataclasses.replace(SMALL, env=dataclasses.replace(SMALL_ENV, arena_size=(40, 40)))
     with pytest.raises(ValueError, match=r"must share env.arena_size: cell 0 has \(30, 30\)"):
