@@ -67,14 +67,6 @@ QUICK = {"train_episodes": 4, "test_episodes": 4}
 QUICK_DQN = {"learning_starts": 100, "eps_decay_episodes": 2}
 MAX_RUNS = 220
 """Runs per Trainer (the batch size measured in benchmarks/train_throughput.py)."""
-MIX_TEAMS_NOTE = (
-    "On the 2-core CPU the whole walled grid at one seed (20 + 10 episodes a run) took 117 s "
-    "in chunks of one team size (6, of 20-58 runs) and 140 s mixed (2 chunks of 111): each "
-    "lockstep steps the env of every team size one after another, and the updates gain "
-    "little from the larger batch. Mixing is meant for a device whose lockstep costs its "
-    "kernel launches rather than its arithmetic (a GPU; not measured yet)."
-)
-"""benchmarks/sweep_throughput.py --end-to-end 20,10, side by side in one run."""
 ID_EXCLUDED = ("seeds", "device", "torch_threads", "checkpoint_every")
 """RunConfig fields that do not define a cell (where and how fast it runs)."""
 ROW_FORMAT = 1
@@ -282,7 +274,10 @@ def chunks(
     The cut depends on the grid and the seeds only (not on what is finished), so a
     resumed sweep finds its chunks' checkpoints again. Each team size has chunks of its
     own, unless `mix_teams` (one Trainer then holds several team sizes: fewer, larger
-    chunks, each lockstep stepping an env per team size; see MIX_TEAMS_NOTE).
+    chunks, each lockstep stepping an env per team size). On the 2-core CPU mixing was
+    slower (`benchmarks/sweep_throughput.py --end-to-end 20,10`: the whole walled grid at
+    one seed took 117 s in 6 chunks of one team size, 140 s in 2 mixed chunks of 111):
+    it is meant for a device whose lockstep costs its kernel launches (a GPU).
     """
     if max_runs < 1:
         raise ValueError(f"max_runs={max_runs} must be >= 1")

@@ -428,23 +428,20 @@ class Trainer:
                         f"cells of one Trainer must share env.{name}: cell 0 has "
                         f"{getattr(run.game, name)!r}, cell {c} has {getattr(cell.game, name)!r}"
                     )
-        shapes = list(dict.fromkeys(shape_of))  # in order of first appearance
-        self.members = [
-            (c, s)
-            for shape in shapes
-            for c, cell in enumerate(self.cells)
-            if shape_of[c] == shape
-            for s in cell.seeds
-        ]
+        self.members: list[tuple[int, int]] = []
         """(cell index, seed) of each run, group by group: the trainer's run order."""
-        self.games = [self.cells[c].game for c, _ in self.members]
-        sizes = [
-            sum(len(cell.seeds) for c, cell in enumerate(self.cells) if shape_of[c] == shape)
-            for shape in shapes
-        ]
-        starts = np.concatenate([[0], np.cumsum(sizes)]).tolist()
-        self.groups = [slice(a, b) for a, b in zip(starts[:-1], starts[1:])]
+        self.groups: list[slice] = []
         """The runs of each team size, as slices of the run order."""
+        for shape in dict.fromkeys(shape_of):  # in order of first appearance
+            start = len(self.members)
+            self.members += [
+                (c, s)
+                for c, cell in enumerate(self.cells)
+                if shape_of[c] == shape
+                for s in cell.seeds
+            ]
+            self.groups.append(slice(start, len(self.members)))
+        self.games = [self.cells[c].game for c, _ in self.members]
         self.device = run.torch_device()
         if self.device.type == "cpu":
             torch.set_num_threads(auto_threads(run.torch_threads, len(self.members)))
