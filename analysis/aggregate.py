@@ -401,6 +401,8 @@ def analyze(
     meta = {
         "bootstrap_replicates": replicates,
         "bootstrap_seed": seed,
+        "only_experiments": None if experiments is None else list(experiments),
+        "figures": figures,
         "sources": [str(s) for s in sources],
         **run_summary(rows),
     }

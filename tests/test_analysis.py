@@ -1,6 +1,7 @@
 """Analysis: statistics, verdicts on synthetic data with known answers, tables, figures."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -10,7 +11,9 @@ from analysis import aggregate, verdicts
 RNG = np.random.default_rng(0)
 
 
-def make_row(experiment, x_field, x, success, seed, team=(2, 1), scenario=1, setting="walled-halfplane"):
+def make_row(
+    experiment, x_field, x, success, seed, team=(2, 1), scenario=1, setting="walled-halfplane"
+):
     env = {
         "n_pursuers": team[0],
         "n_evaders": team[1],
@@ -173,7 +176,10 @@ def test_bootstrap_intervals_cover_the_estimate_and_shrink_with_episodes():
 # -- the whole analysis ---------------------------------------------------------------
 def synthetic_sweep():
     rows = []
-    for setting in ("exit-paper", "walled-halfplane"):  # exit-paper: one delay curve only (fewer figures)
+    for setting in (
+        "exit-paper",
+        "walled-halfplane",
+    ):  # exit-paper: one delay curve only (fewer figures)
         for scenario in (1, 2):
             teams = ((1, 1), (2, 1), (2, 2), (3, 2)) if setting == "walled-halfplane" else ((2, 2),)
             for team in teams:
@@ -241,7 +247,9 @@ def test_analyze_writes_table_verdicts_and_figures_and_rebuilds_from_its_rows(tm
         assert (out / name).stat().st_size > 0
     claims = json.loads((out / "verdicts.json").read_text())["claims"]
     assert claims["delay_monotone"]["per_setting"]["walled-halfplane"]["verdict"] == "supported"
-    assert claims["radius_interior_peak"]["per_setting"]["walled-halfplane"]["verdict"] == "supported"
+    assert (
+        claims["radius_interior_peak"]["per_setting"]["walled-halfplane"]["verdict"] == "supported"
+    )
     assert claims["ratio_up_down_up"]["per_setting"]["walled-halfplane"]["verdict"] == "supported"
     base = {
         (r["setting"], r["scenario"], r["pursuer_policy"]): r for r in claims["baselines"]["rows"]
@@ -371,7 +379,9 @@ def test_a_pooled_verdict_has_an_interval_over_the_seed_means_and_says_when_they
     assert panel["intervals_agree"] is True
     # one seed falls, two rise a little: the seeds disagree, and the claim says so
     rows = [
-        make_row("delay", "tau", tau, [0.9 - 0.1 * tau, 0.2 + 0.01 * tau, 0.3 + 0.01 * tau][seed], seed)
+        make_row(
+            "delay", "tau", tau, [0.9 - 0.1 * tau, 0.2 + 0.01 * tau, 0.3 + 0.01 * tau][seed], seed
+        )
         for seed in (0, 1, 2)
         for tau in range(1, 9)
     ]
@@ -383,3 +393,44 @@ def test_a_pooled_verdict_has_an_interval_over_the_seed_means_and_says_when_they
     assert verdicts.t_interval([1.0]) is None
     lo, hi = verdicts.t_interval([1.0, 2.0, 3.0])
     assert lo == pytest.approx(2 - 4.302652729911275 / np.sqrt(3)) and hi > lo
+
+
+def test_rebuild_remakes_every_result_folder_from_its_rows_with_its_own_options(tmp_path):
+    from analysis import rebuild
+
+    src = tmp_path / "sweep.jsonl.gz"
+    aggregate.write_rows(src, synthetic_sweep())
+    root = tmp_path / "results"
+    aggregate.analyze([src], root / "all", replicates=200, seed=3, figures=False)
+    aggregate.analyze(
+        [src], root / "delay", replicates=200, seed=0, figures=False, experiments=["delay"]
+    )
+    (root / "notes").mkdir()  # not a result folder: skipped
+    before = {d: (root / d / "table.csv").read_text() for d in ("all", "delay")}
+    claims = {d: json.loads((root / d / "verdicts.json").read_text())["claims"] for d in before}
+    assert before["all"] != before["delay"]
+    for d in before:
+        (root / d / "table.csv").unlink()
+    done = rebuild.rebuild(root)
+    assert [r["folder"].name for r in done] == ["all", "delay"]
+    for d in before:  # each with its own options: seed 3 for one, delay only for the other
+        assert (root / d / "table.csv").read_text() == before[d]
+        assert json.loads((root / d / "verdicts.json").read_text())["claims"] == claims[d]
+    assert not (root / "all" / "figures").exists()
+    assert [r["folder"].name for r in rebuild.rebuild(root, ["delay"])] == ["delay"]
+    with pytest.raises(SystemExit, match=r"no result folder \['nope'\].*'all', 'delay'"):
+        rebuild.main([str(root), "--only", "nope"])
+    with pytest.raises(SystemExit, match="holds no result folder"):
+        rebuild.main([str(root / "notes")])
+    with pytest.raises(SystemExit, match="is not a folder of results"):
+        rebuild.main([str(tmp_path / "missing")])
+
+
+def test_the_committed_results_record_how_to_rebuild_them():
+    from analysis import rebuild
+
+    for folder in rebuild.result_folders(Path(__file__).parents[1] / "analysis" / "results"):
+        opts = rebuild.options(folder)
+        assert opts["replicates"] >= 1000, folder
+        experiments = opts["experiments"]
+        assert experiments is None or set(experiments) <= set(aggregate.EXPERIMENTS), folder
