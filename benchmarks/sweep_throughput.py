@@ -208,18 +208,24 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     from crs_mujoco.learn.trainer import Trainer
 
     cells = grid.expand(list(grid.ALL_PRESETS), args.setting)
-    chunks = grid.chunks(cells, [0])
+    seeds = list(range(args.seeds))
+    all_chunks = grid.chunks(cells, seeds, args.max_runs)
+    chunks = all_chunks
     if args.chunks:
         chunks = chunks[: args.chunks]
     machine = base_machine_info()
     print(f"machine: {machine}")
     print(
-        f"grid: {len(cells)} cells ({args.setting}, seed 0, {TRAIN_EPISODES} + {TEST_EPISODES} "
-        f"episodes each) in {len(grid.chunks(cells, [0]))} chunks; measuring {len(chunks)}"
+        f"grid: {len(cells)} cells x {len(seeds)} seed(s) ({args.setting}, {TRAIN_EPISODES} + "
+        f"{TEST_EPISODES} episodes each) in {len(all_chunks)} chunks of at most {args.max_runs} "
+        f"runs; measuring {len(chunks)}"
     )
     results = []
     for ch in chunks:
-        runs = [dataclasses.replace(c.run, torch_threads=args.threads) for c, _ in ch.members]
+        runs = [
+            dataclasses.replace(c.run, seeds=(seed,), torch_threads=args.threads)
+            for c, seed in ch.members
+        ]
         game = runs[0].game
         trainer = Trainer(runs)
         threads = torch_threads()
@@ -264,7 +270,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
                 lt = ls = r["max_steps"]
             total += r["runs"] * TRAIN_EPISODES * lt / r["train"]["rate"]
             total += r["runs"] * TEST_EPISODES * ls / r["test"]["rate"]
-        measured = len(results) < len(grid.chunks(cells, [0]))
+        measured = len(results) < len(all_chunks)
         projections[name] = {"minutes": total / 60, "partial": measured}
     steps = sum(r["train"]["env_steps"] for r in results)
     secs = sum(r["train"]["seconds"] for r in results)
@@ -275,6 +281,8 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
         "machine": machine,
         "setting": args.setting,
         "cells": len(cells),
+        "seeds": len(seeds),
+        "max_runs": args.max_runs,
         "chunks": results,
         "training_rate_overall": steps / secs if secs else None,
         "lengths_from_rows": real,
@@ -303,6 +311,8 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
 
 
 def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
+    from crs_mujoco.experiments.grid import MAX_RUNS
+
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument(
         "--setting",
@@ -311,6 +321,10 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     )
     ap.add_argument("--seconds", type=float, default=20.0, help="timed training seconds a chunk")
     ap.add_argument("--chunks", type=int, default=0, help="measure only the first N chunks")
+    ap.add_argument("--seeds", type=int, default=1, help="seeds 0..S-1 per cell (default 1)")
+    ap.add_argument(
+        "--max-runs", type=int, default=MAX_RUNS, help=f"runs per chunk (default {MAX_RUNS})"
+    )
     ap.add_argument("--threads", type=int, default=0, help="torch threads (0: the trainer's auto)")
     ap.add_argument(
         "--lengths-from", default=None, help="a finished sweep folder or its rows.jsonl.gz"
@@ -324,6 +338,9 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     ap.add_argument("--end-to-end-only", action="store_true", help="skip the timed windows")
     ap.add_argument("--json", default=None, help="also write the figures here")
     args = ap.parse_args(argv)
+    for name in ("seeds", "max_runs"):
+        if getattr(args, name) < 1:
+            ap.error(f"--{name.replace('_', '-')} {getattr(args, name)}: expected an integer >= 1")
     if args.end_to_end is not None:
         parts = args.end_to_end.split(",")
         if len(parts) != 2 or not all(x.strip().isdigit() and int(x) >= 1 for x in parts):

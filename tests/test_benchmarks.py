@@ -37,7 +37,16 @@ def test_benchmark_options_parse():
     assert load("render_throughput").parse_args(["--quick"]).quick
     assert load("sweep_throughput").parse_args(["--seconds", "3"]).seconds == 3.0
     assert load("sweep_throughput").parse_args(["--end-to-end", "4,2"]).end_to_end == "4,2"
-    for bad in (["--end-to-end", "4"], ["--end-to-end", "4,0"], ["--end-to-end-only"]):
+    args = load("sweep_throughput").parse_args(["--seeds", "3", "--max-runs", "100"])
+    assert (args.seeds, args.max_runs) == (3, 100)
+    assert load("sweep_throughput").parse_args([]).max_runs == 220  # the sweep's default
+    for bad in (
+        ["--end-to-end", "4"],
+        ["--end-to-end", "4,0"],
+        ["--end-to-end-only"],
+        ["--seeds", "0"],
+        ["--max-runs", "0"],
+    ):
         with pytest.raises(SystemExit):
             load("sweep_throughput").parse_args(bad)
 
