@@ -60,6 +60,19 @@ def test_grid_sizes_per_preset(preset, per_setting):
     assert len(grid.expand([preset], "all")) == len(grid.expand([preset])) == 3 * per_setting
 
 
+def test_the_single_figure_delay_presets_split_delay_into_its_two_figures():
+    """delay_one_evader (Fig. 9) and delay_two_evaders (Fig. 10) are delay's two halves:
+    the same cells, the same ids, so their rows stand for delay's."""
+    whole = {c.cell_id: c for c in grid.expand(["delay"], "walled-paper")}
+    one = {c.cell_id: c for c in grid.expand(["delay_one_evader"], "walled-paper")}
+    two = {c.cell_id: c for c in grid.expand(["delay_two_evaders"], "walled-paper")}
+    assert len(one) == len(two) == 60 and not one.keys() & two.keys()
+    assert one.keys() | two.keys() == whole.keys()
+    assert {c.run.env.n_evaders for c in one.values()} == {1}
+    assert {c.run.env.n_evaders for c in two.values()} == {2}
+    assert all(c.run == whole[i].run for i, c in {**one, **two}.items())
+
+
 def test_cells_carry_the_axis_values_and_the_setting():
     cells = grid.expand(["radius"], "all")
     pairs = {(c.run.env.rd, c.run.env.rc) for c in cells}
