@@ -124,6 +124,32 @@ def test_ensemble_members_equal_separately_built_single_members():
         torch.testing.assert_close(out[m], single(x[m : m + 1])[0], rtol=0, atol=1e-6)
 
 
+@pytest.mark.parametrize("hidden", [(64, 64), (8,), ()])
+def test_narrow_layers_computed_padded_give_the_plain_products_and_gradients(hidden):
+    """Layers narrower than PAD_OUTPUTS_TO outputs (the moves; here also a hidden layer of
+    8) are computed padded: the outputs and the weight gradients are those of plain
+    per-member products, to rounding."""
+    from crs_mujoco.learn.ensemble import PAD_OUTPUTS_TO
+
+    assert 9 < PAD_OUTPUTS_TO and 13 < PAD_OUTPUTS_TO
+    ensemble = EnsembleMLP([3, 4], 6, 9, hidden)
+    x = torch.randn(2, 64, 6, generator=torch.Generator().manual_seed(1))
+    out = ensemble(x)
+    out.square().sum().backward()
+    ref_w = [w.detach().clone().requires_grad_(True) for w in ensemble.weights]
+    ref_b = [b.detach().clone().requires_grad_(True) for b in ensemble.biases]
+    h = x
+    for i, (w, b) in enumerate(zip(ref_w, ref_b)):
+        h = torch.stack([h[m] @ w[m] + b[m] for m in range(2)])
+        h = h.relu() if i < len(ref_w) - 1 else h
+    assert out.shape == h.shape == (2, 64, 9)
+    torch.testing.assert_close(out, h, rtol=1e-5, atol=1e-6)
+    h.square().sum().backward()
+    for p, ref in zip([*ensemble.weights, *ensemble.biases], [*ref_w, *ref_b]):
+        assert p.grad.shape == p.shape
+        torch.testing.assert_close(p.grad, ref.grad, rtol=1e-5, atol=1e-5)
+
+
 def test_ensemble_init_depends_on_the_seed_and_is_bounded_like_linear():
     a = EnsembleMLP([1], 4, 9, (32,))
     b = EnsembleMLP([1], 4, 9, (32,))

@@ -11,6 +11,16 @@ import math
 
 import torch
 
+PAD_OUTPUTS_TO = 16
+"""A layer with fewer outputs than this is computed as if it had this many (zero columns,
+sliced off again). MKL's batched matmul is slow on the narrow last layer (64 -> 9 moves,
+64 -> 13): measured at 100 members, batch 64, one thread, its forward took about 0.9 ms,
+as long as the 64 -> 64 layer's with a seventh of the multiply-adds; padded to 16 outputs
+it runs about 3.8x faster, and a training lockstep of 100 runs 1.09x faster (median of
+12 rounds alternated in one process; every round 1.04-1.27x). The real outputs are the same dot products, but MKL
+may sum them in another order: they agree with the unpadded product to rounding, not
+bit for bit (results before this padding differ from today's at that level)."""
+
 
 class EnsembleMLP(torch.nn.Module):
     """`members` independent MLPs evaluated together: (M, N, in) -> (M, N, out).
@@ -63,14 +73,23 @@ class EnsembleMLP(torch.nn.Module):
 
     def forward(self, x: torch.Tensor, members: slice | torch.Tensor | None = None) -> torch.Tensor:
         """x: (M, N, in) for every member, or for the members `members` only (a slice,
-        or an index tensor: gradients reach those members' weights alone)."""
+        or an index tensor: gradients reach those members' weights alone).
+
+        A layer narrower than `PAD_OUTPUTS_TO` outputs is computed padded to it: the extra
+        columns hold zero weights, are sliced off, and get no gradient."""
         last = len(self.weights) - 1
         for i, (w, b) in enumerate(zip(self.weights, self.biases)):
             if isinstance(members, torch.Tensor):
                 w, b = w.index_select(0, members), b.index_select(0, members)
             elif members is not None:
                 w, b = w[members], b[members]
-            x = torch.baddbmm(b, x, w)
+            pad = PAD_OUTPUTS_TO - w.shape[-1]
+            if pad > 0:
+                x = torch.baddbmm(
+                    torch.nn.functional.pad(b, (0, pad)), x, torch.nn.functional.pad(w, (0, pad))
+                )[..., : w.shape[-1]]
+            else:
+                x = torch.baddbmm(b, x, w)
             if i < last:
                 x = x.relu_()  # in place: baddbmm's backward does not need its output
         return x
