@@ -138,7 +138,33 @@ def load_rows(sources: Iterable[Path]) -> list[dict]:
             first = seen[key]
             first["axes"] = {**row["axes"], **first["axes"]}
             first["experiments"] = sorted(set(first["experiments"]) | set(row["experiments"]))
-    return [seen[k] for k in sorted(seen)]
+    rows = [seen[k] for k in sorted(seen)]
+    _tag_shared_cells(rows)
+    return rows
+
+
+def _tag_shared_cells(rows: list[dict]) -> None:
+    """A row counts in every experiment whose grid (at the paper's protocol, in the row's
+    setting) holds its configuration: e.g. the delay grid's tau = 5 cells are the
+    effectiveness cells (Figs. 7-8), and its 2P/1E ones at tau = 5 the r0 grid's R0 = 100
+    cells, so a delay sweep's rows also give those figures their points. A cell's id
+    names its whole configuration, so equal ids are equal configurations."""
+    from crs_mujoco.experiments import grid
+
+    by_setting: dict[str, dict[str, object]] = {}
+    for row in rows:
+        setting = row["setting"]
+        if setting not in grid.SETTINGS:
+            continue
+        if setting not in by_setting:
+            by_setting[setting] = {
+                c.cell_id: c for c in grid.expand(list(grid.ALL_PRESETS), setting)
+            }
+        cell = by_setting[setting].get(row["cell_id"])
+        if cell is None:
+            continue
+        row["experiments"] = sorted(set(row["experiments"]) | set(cell.experiments))
+        row["axes"] = {**cell.axes, **row["axes"]}
 
 
 def write_rows(path: Path, rows: Sequence[dict]) -> None:
@@ -397,7 +423,9 @@ def analyze(
         write_rows(out / "rows.jsonl.gz", rows)
     _write_csv(out / "table.csv", tab)
     atomic_write(out / "table.md", lambda f: f.write(table_markdown(tab).encode()))
-    verdicts = verdicts_mod.all_verdicts(pts)
+    from analysis.reward_curves import reward_verdicts
+
+    verdicts = {**verdicts_mod.all_verdicts(pts), **reward_verdicts(pts)}
     meta = {
         "bootstrap_replicates": replicates,
         "bootstrap_seed": seed,

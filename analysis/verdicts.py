@@ -261,7 +261,11 @@ def _panel(key, **stats) -> dict:
     return {"setting": setting, "scenario": scenario, "team": f"{team[0]}P/{team[1]}E", **stats}
 
 
-def _claim(name: str, panels: list[dict], extra: dict | None = None) -> dict:
+def summarize_claim(
+    name: str, panels: list[dict], extra: dict | None = None, text: str | None = None
+) -> dict:
+    """A claim's panels with its verdict per setting (the rule at the top); `text`: the
+    claim's statement, where it is not one of `CLAIMS`."""
     settings = sorted({p["setting"] for p in panels})
     per_setting = {
         s: {
@@ -274,7 +278,12 @@ def _claim(name: str, panels: list[dict], extra: dict | None = None) -> dict:
         }
         for s in settings
     }
-    return {"claim": CLAIMS[name], "per_setting": per_setting, "panels": panels, **(extra or {})}
+    return {
+        "claim": text or CLAIMS[name],
+        "per_setting": per_setting,
+        "panels": panels,
+        **(extra or {}),
+    }
 
 
 def pooled_rho(curves: dict, seed_curves: dict | None = None) -> list[dict]:
@@ -334,8 +343,8 @@ def all_verdicts(pts) -> dict:
     delay = _curves(pts, "delay")
     if delay:
         panels = [_panel(k, **monotone_decrease(*v)) for k, v in delay.items()]
-        out["delay_monotone"] = _claim("delay_monotone", panels)
-        out["delay_monotone_pooled"] = _claim(
+        out["delay_monotone"] = summarize_claim("delay_monotone", panels)
+        out["delay_monotone_pooled"] = summarize_claim(
             "delay_monotone_pooled", pooled_rho(delay, _seed_curves(pts, "delay"))
         )
 
@@ -356,25 +365,25 @@ def all_verdicts(pts) -> dict:
                 }
             )
         if soft:
-            out["pursuers_soften_delay"] = _claim("pursuers_soften_delay", soft)
+            out["pursuers_soften_delay"] = summarize_claim("pursuers_soften_delay", soft)
         steps = _curves(pts, "delay", "neg_steps")
         panels = [_panel(k, **monotone_decrease(*v)) for k, v in steps.items()]
-        out["delay_steps_rise"] = _claim("delay_steps_rise", panels)
-        out["delay_steps_rise_pooled"] = _claim(
+        out["delay_steps_rise"] = summarize_claim("delay_steps_rise", panels)
+        out["delay_steps_rise_pooled"] = summarize_claim(
             "delay_steps_rise_pooled",
             pooled_rho(steps, _seed_curves(pts, "delay", "neg_steps")),
         )
     radius = _curves(pts, "radius")
     if radius:
         panels = [_panel(k, **interior_peak(*v)) for k, v in radius.items() if len(v[0]) >= 3]
-        out["radius_interior_peak"] = _claim("radius_interior_peak", panels)
+        out["radius_interior_peak"] = summarize_claim("radius_interior_peak", panels)
         steps = _curves(pts, "radius", "neg_steps")
         panels = [_panel(k, **interior_peak(*v)) for k, v in steps.items() if len(v[0]) >= 3]
-        out["radius_steps_valley"] = _claim("radius_steps_valley", panels)
+        out["radius_steps_valley"] = summarize_claim("radius_steps_valley", panels)
     ratio = _curves(pts, "ratio")
     if ratio:
         panels = [_panel(k, **up_down_up(*v)) for k, v in ratio.items() if len(v[0]) >= 4]
-        out["ratio_up_down_up"] = _claim("ratio_up_down_up", panels)
+        out["ratio_up_down_up"] = summarize_claim("ratio_up_down_up", panels)
     base = baselines(pts)
     if base:
         out["baselines"] = base
