@@ -396,7 +396,8 @@ def analyze(
     figures: bool = True,
     experiments: Sequence[str] | None = None,
 ) -> dict:
-    """Rows -> out/{rows.jsonl.gz, table.csv, table.md, verdicts.json, verdicts.md, figures/}.
+    """Rows -> out/{rows.jsonl.gz, table.csv, table.md, verdicts.json, verdicts.md,
+    training.md, figures/}.
 
     `experiments`: only these experiments' points (a cell shared with another
     experiment counts in the named ones alone); all rows are still consolidated."""
@@ -435,6 +436,11 @@ def analyze(
         **run_summary(rows),
     }
     write_json(out / "verdicts.json", {"meta": meta, "claims": verdicts})
+    from analysis import blocks
+
+    atomic_write(
+        out / "training.md", lambda f: f.write(blocks.markdown(blocks.training_blocks(pts)).encode())
+    )
     atomic_write(
         out / "verdicts.md", lambda f: f.write(verdicts_mod.markdown(verdicts, meta).encode())
     )

@@ -146,3 +146,33 @@ def test_a_delay_row_of_an_effectiveness_cell_counts_in_both_experiments():
         "r0",
         "radius",
     }
+
+
+def test_training_blocks_pool_success_per_tenth_beside_test_and_crossplay():
+    from analysis import blocks
+
+    def row(seed, boundary, lengths, xp):
+        return {
+            "seed": seed,
+            "run": {"env": {"boundary": boundary, "max_steps": 150}},
+            "train": {"length": lengths},
+            "test": {"success_rate": 0.5 + 0.1 * seed},
+            "crossplay": {k: {"success_rate": xp} for k in blocks.PAIRINGS},
+        }
+
+    # seed 0 catches in the first half of training only, seed 1 in every episode
+    half = [20] * 500 + [150] * 500
+    walled = [row(0, "wall", half, 0.2), row(1, "wall", [30] * 1000, 0.4)]
+    (line,) = blocks.training_blocks(
+        [aggregate.Point("delay", "walled-paper", 1, 2, 1, 3, "a", walled)]
+    )
+    assert line["blocks"] == [1.0] * 5 + [0.5] * 5
+    assert line["test"] == 0.55 and line["rule-vs-learned"] == 0.3 and line["runs"] == 2
+    exits = [row(0, "exit", half, 0.2)]
+    exits[0].pop("crossplay")
+    (line,) = blocks.training_blocks(
+        [aggregate.Point("delay", "exit-paper", 1, 2, 1, 3, "b", exits)]
+    )
+    assert line["blocks"] is None and line["learned-vs-rule"] is None
+    text = blocks.markdown([line])
+    assert "| delay | exit-paper | 1 | 2P/1E | 1 | - |" in text and text.count(" - |") == 14
