@@ -88,7 +88,9 @@ def test_cells_carry_the_axis_values_and_the_setting():
         got = {(c.run.env.boundary, c.run.env.pursuer_mask, c.run.env.evader_mask) for c in mine}
         assert got == {want}
         # both sides learn in every setting (the presets' policies)
-        assert {(c.run.pursuer_policy, c.run.evader_policy) for c in mine} == {("crs-dqn", "crs-dqn")}
+        assert {(c.run.pursuer_policy, c.run.evader_policy) for c in mine} == {
+            ("crs-dqn", "crs-dqn")
+        }
     ratio = grid.expand(["ratio"], "exit-paper")
     assert {c.run.env.rd for c in ratio} == {30} and {c.run.env.rc for c in ratio} == {
         6,
@@ -369,9 +371,64 @@ def test_old_rows_are_read_under_todays_setting_names(tmp_path):
 
 def test_a_sweep_takes_a_list_of_settings_on_the_command_line(tiny, tmp_path):
     out = tmp_path / "sw"
-    cli_main(
-        ["sweep", tiny, "--setting", "walled-paper,exit-paper", "--quiet", "--out", str(out)]
-    )
+    cli_main(["sweep", tiny, "--setting", "walled-paper,exit-paper", "--quiet", "--out", str(out)])
     settings = {json.loads(p.read_text())["setting"] for p in (out / "rows").glob("*.json")}
     assert settings == {"exit-paper", "walled-paper"}
     assert json.loads((out / "grid.json").read_text())["setting"] == "exit-paper,walled-paper"
+
+
+def test_a_sweep_adopts_committed_rows_and_trains_only_what_they_lack(tiny, tmp_path):
+    from analysis import aggregate
+
+    first = tmp_path / "first"
+    sweep.run_sweep([tiny], first, seeds=2, setting="walled", progress=False)
+    rows = rows_of(first)
+    assert len(rows) == 8
+    committed = tmp_path / "rows.jsonl.gz"
+    kept = sorted(rows)[:5]
+    aggregate.write_rows(committed, [rows[k] for k in kept])  # as analysis/results/ holds them
+    again = tmp_path / "again"
+    summary = sweep.run_sweep(
+        [tiny], again, seeds=2, setting="walled", progress=False, rows_from=[committed]
+    )
+    assert summary["new_rows"] == 3  # only the runs the committed rows lack
+    got = rows_of(again)
+    assert sorted(got) == sorted(rows)
+    for name in kept:  # adopted as they were, not trained again
+        assert got[name] == rows[name]
+    # a row already there is never rewritten; rows of other grids or seeds are skipped
+    foreign = dict(rows[kept[0]], cell_id="0" * 12)
+    aggregate.write_rows(tmp_path / "other.jsonl.gz", [foreign, dict(rows[kept[1]], seed=7)])
+    assert (
+        sweep.adopt_rows(
+            [tmp_path / "other.jsonl.gz"], grid.expand([tiny], "walled"), [0, 1], again / "rows"
+        )
+        == 0
+    )
+    with pytest.raises(SystemExit, match="no such file"):
+        cli_main(
+            [
+                "sweep",
+                tiny,
+                "--setting",
+                "walled",
+                "--rows-from",
+                str(tmp_path / "nope.gz"),
+                "--out",
+                str(again),
+            ]
+        )
+    (tmp_path / "bad.jsonl.gz").write_text("not gzip")
+    with pytest.raises(SystemExit, match="not a gzip file of JSON rows"):
+        cli_main(
+            [
+                "sweep",
+                tiny,
+                "--setting",
+                "walled",
+                "--rows-from",
+                str(tmp_path / "bad.jsonl.gz"),
+                "--out",
+                str(again),
+            ]
+        )

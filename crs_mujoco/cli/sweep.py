@@ -95,6 +95,14 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         action="store_true",
         help="batch every team size in one Trainer (for GPUs; slower on a small CPU)",
     )
+    sw.add_argument(
+        "--rows-from",
+        action="append",
+        default=[],
+        metavar="ROWS.jsonl.gz",
+        help="first adopt this grid's runs from committed rows (e.g. analysis/results/X/"
+        "rows.jsonl.gz): they are not trained again (repeatable)",
+    )
     sw.add_argument("--out", required=True, help="sweep folder (grid.json, rows/)")
     sw.add_argument("--quiet", action="store_true", help="no progress bar")
     sw.set_defaults(func=cmd_sweep)
@@ -127,6 +135,7 @@ def cmd_sweep(args: argparse.Namespace) -> Path:
             progress=not args.quiet,
             shard=shard,
             mix_teams=args.mix_teams,
+            rows_from=[Path(p) for p in args.rows_from],
         )
     except (TypeError, ValueError) as err:
         raise SystemExit(f"error: {err}") from None

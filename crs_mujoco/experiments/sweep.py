@@ -16,6 +16,7 @@ its chunk (docs/batching.md), so both backends give the same rows.
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import os
 import socket
@@ -287,6 +288,42 @@ def grid_description(cells: Sequence[Cell], presets: Sequence[str], setting, qui
     }
 
 
+def adopt_rows(
+    sources: Sequence[Path], cells: Sequence[Cell], seeds: Sequence[int], rows_dir: Path
+) -> int:
+    """Write into `rows_dir` the rows of `sources` (consolidated `rows.jsonl.gz` files, as
+    committed under analysis/results/) that are runs of this grid and missing there, so
+    that a sweep continues where the committed rows end, on any machine. A row keeps its
+    results; its experiments and axes become this grid's. Returns the rows written."""
+    import gzip
+
+    by_id = {c.cell_id: c for c in cells}
+    wanted = set(seeds)
+    written = 0
+    rows_dir.mkdir(parents=True, exist_ok=True)
+    for source in sources:
+        source = Path(source)
+        if not source.is_file():
+            raise ValueError(f"--rows-from {source}: no such file (a rows.jsonl.gz)")
+        try:
+            with gzip.open(source, "rt") as f:
+                rows = [json.loads(line) for line in f if line.strip()]
+        except (OSError, ValueError, EOFError) as err:
+            raise ValueError(f"--rows-from {source}: not a gzip file of JSON rows ({err})") from None
+        for row in rows:
+            if not isinstance(row, dict) or not all(k in row for k in ROW_KEYS):
+                raise ValueError(f"--rows-from {source}: holds something that is not a result row")
+            cell = by_id.get(row["cell_id"])
+            if cell is None or row["seed"] not in wanted:
+                continue
+            path = rows_dir / row_name(row["cell_id"], row["seed"])
+            if path.exists():  # never rewrite a result row
+                continue
+            write_json(path, {**row, "experiments": list(cell.experiments), "axes": cell.axes})
+            written += 1
+    return written
+
+
 def check_grid(out: Path, grid: dict) -> dict:
     """The grid.json to write: refuses a folder that holds a different grid."""
     path = out / "grid.json"
@@ -347,6 +384,7 @@ def run_sweep(
     progress: bool = True,
     shard: tuple[int, int] = (0, 1),
     mix_teams: bool = False,
+    rows_from: Sequence[Path] = (),
 ) -> dict:
     """Expand, train and test every missing (cell, seed) of the grid into `out`; a summary.
 
@@ -378,6 +416,8 @@ def run_sweep(
     for game in dict.fromkeys(c.run.game for c in cells):
         check_buildable(game)
     rows_dir = out / "rows"
+    if rows_from:
+        adopt_rows(rows_from, cells, seed_list, rows_dir)
     done = done_runs(rows_dir)
     work = [
         ch
