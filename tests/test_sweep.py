@@ -405,6 +405,25 @@ def test_a_sweep_adopts_committed_rows_and_trains_only_what_they_lack(tiny, tmp_
         )
         == 0
     )
+    # another sweep folder is a source too
+    third = tmp_path / "third"
+    summary = sweep.run_sweep(
+        [tiny], third, seeds=2, setting="walled", progress=False, rows_from=[again]
+    )
+    assert summary["new_rows"] == 0 and rows_of(third) == got
+    with pytest.raises(SystemExit, match="without rows/"):
+        cli_main(
+            [
+                "sweep",
+                tiny,
+                "--setting",
+                "walled",
+                "--rows-from",
+                str(tmp_path),
+                "--out",
+                str(again),
+            ]
+        )
     with pytest.raises(SystemExit, match="no such file"):
         cli_main(
             [

@@ -99,9 +99,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         "--rows-from",
         action="append",
         default=[],
-        metavar="ROWS.jsonl.gz",
+        metavar="SOURCE",
         help="first adopt this grid's runs from committed rows (e.g. analysis/results/X/"
-        "rows.jsonl.gz): they are not trained again (repeatable)",
+        "rows.jsonl.gz) or another sweep folder: they are not trained again (repeatable)",
     )
     sw.add_argument("--out", required=True, help="sweep folder (grid.json, rows/)")
     sw.add_argument("--quiet", action="store_true", help="no progress bar")

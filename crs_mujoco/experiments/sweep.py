@@ -292,9 +292,10 @@ def adopt_rows(
     sources: Sequence[Path], cells: Sequence[Cell], seeds: Sequence[int], rows_dir: Path
 ) -> int:
     """Write into `rows_dir` the rows of `sources` (consolidated `rows.jsonl.gz` files, as
-    committed under analysis/results/) that are runs of this grid and missing there, so
-    that a sweep continues where the committed rows end, on any machine. A row keeps its
-    results; its experiments and axes become this grid's. Returns the rows written."""
+    committed under analysis/results/, or other sweep folders) that are runs of this grid
+    and missing there, so that a sweep continues where those rows end, on any machine,
+    and a run another sweep made is not made again. A row keeps its results; its
+    experiments and axes become this grid's. Returns the rows written."""
     import gzip
 
     by_id = {c.cell_id: c for c in cells}
@@ -303,13 +304,24 @@ def adopt_rows(
     rows_dir.mkdir(parents=True, exist_ok=True)
     for source in sources:
         source = Path(source)
-        if not source.is_file():
-            raise ValueError(f"--rows-from {source}: no such file (a rows.jsonl.gz)")
-        try:
-            with gzip.open(source, "rt") as f:
-                rows = [json.loads(line) for line in f if line.strip()]
-        except (OSError, ValueError, EOFError) as err:
-            raise ValueError(f"--rows-from {source}: not a gzip file of JSON rows ({err})") from None
+        if source.is_dir() and source.resolve() == rows_dir.parent.resolve():
+            continue  # this sweep's own folder
+        if source.is_dir():
+            if not (source / "rows").is_dir():
+                raise ValueError(
+                    f"--rows-from {source}: a folder without rows/ (not a sweep folder)"
+                )
+            rows = [read_json(p) for p in sorted((source / "rows").glob("*.json"))]
+        elif not source.is_file():
+            raise ValueError(f"--rows-from {source}: no such file or sweep folder")
+        else:
+            try:
+                with gzip.open(source, "rt") as f:
+                    rows = [json.loads(line) for line in f if line.strip()]
+            except (OSError, ValueError, EOFError) as err:
+                raise ValueError(
+                    f"--rows-from {source}: not a gzip file of JSON rows ({err})"
+                ) from None
         for row in rows:
             if not isinstance(row, dict) or not all(k in row for k in ROW_KEYS):
                 raise ValueError(f"--rows-from {source}: holds something that is not a result row")
