@@ -35,11 +35,15 @@ from crs_mujoco.learn.policies import exploration_draws
 from crs_mujoco.learn.protocol import Transitions
 from crs_mujoco.learn.replay import ReplayBuffer
 
-SUBSET_BELOW = 0.25
+SUBSET_BELOW = 0.5
 """An update computes only its active members when fewer than this fraction are active
 (runs done with their phase wait for the slowest). Measured at 220 members on 2 CPU
 threads: 10% active 13 ms alone against 22 ms for all members, 30% 20 against 23, 50%
-and more no gain (gathering the weights costs what the idle members would)."""
+and more no gain (gathering the weights costs what the idle members would); at 100
+members on one thread (how the full-protocol sweeps run: two one-thread shards),
+medians of 40 updates, two runs: 50% active 8.6-9.3 ms alone against 12.4-13.1 for
+all, 75% 9.2-10.6 against 11.2-11.6, all active the same. The two paths agree to
+rounding (tests/test_dqn.py)."""
 
 
 class SideLearner:
