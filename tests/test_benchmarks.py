@@ -3,6 +3,7 @@
 import importlib.util
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 BENCH = Path(__file__).resolve().parent.parent / "benchmarks"
@@ -23,6 +24,7 @@ def load(name: str):
         "learning_checks",
         "log_throughput",
         "sweep_throughput",
+        "physics_layout",
         "render_throughput",
     ],
 )
@@ -49,6 +51,20 @@ def test_benchmark_options_parse():
     ):
         with pytest.raises(SystemExit):
             load("sweep_throughput").parse_args(bad)
+
+
+def test_the_physics_layout_benchmark_steps_both_layouts_alike():
+    """The tiled model and the rollout of one arena's states give the same positions."""
+    bench = load("physics_layout")
+    assert bench.parse_args(["--envs", "8", "--obstacles", "0"]).envs == 8
+    for bad in (["--envs", "0"], ["--obstacles", "-1"], ["--substeps", "0"]):
+        with pytest.raises(SystemExit):
+            bench.parse_args(bad)
+    tiled = bench.run_tiled(4, 2, 5, 3)
+    rolled = bench.run_rollout(4, 2, 5, 3, threads=1)
+    assert tiled["qpos"].shape == rolled["qpos"].shape == (4 * bench.AGENTS * 2,)
+    assert abs(tiled["qpos"]).max() > 1.0  # the agents moved
+    np.testing.assert_allclose(tiled["qpos"], rolled["qpos"], atol=1e-6)
 
 
 def test_the_shared_helpers_format_figures_and_verdicts():
