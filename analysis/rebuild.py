@@ -22,8 +22,6 @@ from analysis.aggregate import analyze
 
 DEFAULT_ROOT = Path("analysis/results")
 
-LEGACY_EXPERIMENTS = {"fig9-full": ["delay"]}
-"""Folders built before `verdicts.json` recorded `only_experiments`, and what they were limited to."""
 
 
 def result_folders(root: Path) -> list[Path]:
@@ -52,7 +50,7 @@ def options(folder: Path) -> dict:
             f"{folder / 'verdicts.json'}: no readable meta with bootstrap_replicates and "
             f"bootstrap_seed ({err})"
         ) from None
-    experiments = meta.get("only_experiments", LEGACY_EXPERIMENTS.get(folder.name))
+    experiments = meta.get("only_experiments")
     return {
         "replicates": replicates,
         "seed": seed,
