@@ -23,7 +23,6 @@ from analysis.aggregate import analyze
 DEFAULT_ROOT = Path("analysis/results")
 
 
-
 def result_folders(root: Path) -> list[Path]:
     """The folders under `root` that hold rows.jsonl.gz and verdicts.json, sorted by name."""
     if not root.is_dir():
