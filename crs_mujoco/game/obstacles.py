@@ -1,0 +1,153 @@
+"""Obstacles and the geometric line-of-sight test (docs/rules.md: Obstacles).
+
+An obstacle is a dict, as the env API returns it:
+
+    {"shape": "box", "center": [x, y], "half_size": [hx, hy]}   axis-aligned, metres
+    {"shape": "disc", "center": [x, y], "radius": r}
+
+A link from a pursuer at `a` to an evader at `b` is blocked when the segment from a to b
+passes through an obstacle's interior. Touching its boundary does not block: a segment
+that runs along a box's face or grazes a corner or a disc sees past it. (The boundary
+has measure zero, so this only decides pairs placed exactly on an edge; the tests place
+some there on purpose.)
+
+`segments_blocked` is the exact computation in floating point (a slab test for boxes,
+the closest point of the segment for discs), batched over pairs and obstacles. The
+physical mode's sensor asks MuJoCo's ray casts (`sim/sight.py`) and is tested against it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+SHAPES = ("box", "disc")
+
+
+def _number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def check_obstacle(item: Any, where: str = "obstacle") -> dict[str, Any]:
+    """`item` as a normalised obstacle dict (floats), or a ValueError naming the field."""
+    if not isinstance(item, dict):
+        raise ValueError(f"{where}: expected a dict with 'shape', got {type(item).__name__}")
+    shape = item.get("shape")
+    if shape not in SHAPES:
+        raise ValueError(f"{where}.shape={shape!r} is invalid: expected one of {SHAPES}")
+    keys = {"box": ("shape", "center", "half_size"), "disc": ("shape", "center", "radius")}[shape]
+    unknown = sorted(set(item) - set(keys))
+    if unknown:
+        raise ValueError(
+            f"{where}: unknown field(s) {unknown} for a {shape}; expected {list(keys)}"
+        )
+    center = item.get("center")
+    if not (isinstance(center, (list, tuple)) and len(center) == 2 and all(map(_number, center))):
+        raise ValueError(f"{where}.center={center!r} is invalid: expected [x, y], finite numbers")
+    if shape == "box":
+        half = item.get("half_size")
+        if not (
+            isinstance(half, (list, tuple))
+            and len(half) == 2
+            and all(_number(h) and h > 0 for h in half)
+        ):
+            raise ValueError(
+                f"{where}.half_size={half!r} is invalid: expected [hx, hy], numbers > 0"
+            )
+        return {
+            "shape": "box",
+            "center": [float(c) for c in center],
+            "half_size": [float(h) for h in half],
+        }
+    radius = item.get("radius")
+    if not (_number(radius) and radius > 0):
+        raise ValueError(f"{where}.radius={radius!r} is invalid: expected a number > 0")
+    return {"shape": "disc", "center": [float(c) for c in center], "radius": float(radius)}
+
+
+def _boxes(obstacles: Sequence[dict]) -> tuple[np.ndarray, np.ndarray]:
+    items = [o for o in obstacles if o["shape"] == "box"]
+    centre = np.array([o["center"] for o in items], dtype=np.float64).reshape(-1, 2)
+    half = np.array([o["half_size"] for o in items], dtype=np.float64).reshape(-1, 2)
+    return centre, half
+
+
+def _discs(obstacles: Sequence[dict]) -> tuple[np.ndarray, np.ndarray]:
+    items = [o for o in obstacles if o["shape"] == "disc"]
+    centre = np.array([o["center"] for o in items], dtype=np.float64).reshape(-1, 2)
+    radius = np.array([o["radius"] for o in items], dtype=np.float64)
+    return centre, radius
+
+
+def _through_boxes(
+    a: np.ndarray, d: np.ndarray, centre: np.ndarray, half: np.ndarray
+) -> np.ndarray:
+    """(n, m): segment a + t d, t in [0, 1], meets the open box m (slab test)."""
+    lo = (centre - half)[None]  # (1, m, 2)
+    hi = (centre + half)[None]
+    a = a[:, None]  # (n, 1, 2)
+    d = d[:, None]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t0 = (lo - a) / d
+        t1 = (hi - a) / d
+    near = np.minimum(t0, t1)
+    far = np.maximum(t0, t1)
+    # an axis the segment does not move along: inside the open slab, or never
+    still = d == 0
+    inside = (a > lo) & (a < hi)
+    near = np.where(still, np.where(inside, -np.inf, np.inf), near)
+    far = np.where(still, np.where(inside, np.inf, -np.inf), far)
+    enter = np.maximum(near[..., 0], near[..., 1])
+    leave = np.minimum(far[..., 0], far[..., 1])
+    # the open box is met on a stretch of positive length within [0, 1]
+    return np.maximum(enter, 0.0) < np.minimum(leave, 1.0)
+
+
+def _through_discs(
+    a: np.ndarray, d: np.ndarray, centre: np.ndarray, radius: np.ndarray
+) -> np.ndarray:
+    """(n, m): segment a + t d, t in [0, 1], meets the open disc m."""
+    rel = centre[None] - a[:, None]  # (n, m, 2)
+    dd = (d * d).sum(-1)[:, None]  # (n, 1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(dd > 0, (rel * d[:, None]).sum(-1) / dd, 0.0)
+    t = np.clip(t, 0.0, 1.0)
+    closest = a[:, None] + t[..., None] * d[:, None]
+    gap = ((closest - centre[None]) ** 2).sum(-1)
+    return gap < radius[None] ** 2
+
+
+def segments_blocked(a: np.ndarray, b: np.ndarray, obstacles: Sequence[dict]) -> np.ndarray:
+    """(...) bool: the segment from a to b ((..., 2) metres, broadcastable) passes through
+    the interior of some obstacle."""
+    a, b = np.broadcast_arrays(np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64))
+    shape = a.shape[:-1]
+    a2, d2 = a.reshape(-1, 2), (b - a).reshape(-1, 2)
+    blocked = np.zeros(len(a2), dtype=bool)
+    centre, half = _boxes(obstacles)
+    if len(centre):
+        blocked |= _through_boxes(a2, d2, centre, half).any(-1)
+    centre, radius = _discs(obstacles)
+    if len(centre):
+        blocked |= _through_discs(a2, d2, centre, radius).any(-1)
+    return blocked.reshape(shape)
+
+
+def point_clearance(p: np.ndarray, obstacles: Sequence[dict]) -> np.ndarray:
+    """(...) float: distance from p ((..., 2)) to the nearest obstacle (0 inside one;
+    inf without obstacles): what the start sampler keeps above an agent's radius."""
+    p = np.asarray(p, dtype=np.float64)
+    flat = p.reshape(-1, 2)
+    best = np.full(len(flat), np.inf)
+    centre, half = _boxes(obstacles)
+    if len(centre):
+        out = np.maximum(np.abs(flat[:, None] - centre[None]) - half[None], 0.0)
+        best = np.minimum(best, np.sqrt((out**2).sum(-1)).min(-1))
+    centre, radius = _discs(obstacles)
+    if len(centre):
+        dist = np.sqrt(((flat[:, None] - centre[None]) ** 2).sum(-1)) - radius[None]
+        best = np.minimum(best, np.maximum(dist, 0.0).min(-1))
+    return best.reshape(p.shape[:-1])

@@ -1,0 +1,81 @@
+"""Line of sight by MuJoCo ray casts against the obstacle geoms (docs/rules.md: Obstacles).
+
+Each obstacle has a *sight geom*: the same box or cylinder, in its own geom group
+(`SIGHT_GROUP`: not drawn by default, no contacts; not transparent either, since ray
+casts skip geoms whose alpha is 0), shrunk by `SIGHT_MARGIN` on every side. A link
+from a at to b is blocked when the ray from a along b - a meets a sight geom at a
+distance x with 0 <= x <= 1 (MuJoCo returns x in multiples of the ray's vector), i.e.
+before reaching b. Agent bodies are in no sight group, so they never block.
+
+The shrinking makes the ray casts answer like the exact rule of `game/obstacles.py`
+(the interior blocks, the boundary does not) for pairs placed exactly on an edge, where
+a ray that only touches a geom's face may or may not be reported as a hit; a segment
+passing within `SIGHT_MARGIN` of an obstacle's boundary, inside it, is read as clear.
+The tests compare both on random maps and at the edges.
+
+Rays from one pursuer to all its evaders go out in one `mj_multiRay` call.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import mujoco
+import numpy as np
+
+SIGHT_GROUP = 4
+"""The geom group of the sight geoms (rendering shows groups 0-2 by default)."""
+SIGHT_MARGIN = 1e-6
+"""Metres the sight geoms are shrunk by on every side."""
+SIGHT_HEIGHT = 0.5
+"""Half-height of the sight geoms, metres; rays travel at their mid-height, z = 0."""
+
+_GROUPS = np.zeros(6, dtype=np.uint8)
+_GROUPS[SIGHT_GROUP] = 1
+
+
+def sight_geom_xml(obstacle: dict, name: str, origin: Sequence[float] = (0.0, 0.0)) -> str:
+    """The MJCF `<geom>` of one obstacle's sight geom, its centre shifted by `origin`."""
+    x = obstacle["center"][0] + origin[0]
+    y = obstacle["center"][1] + origin[1]
+    common = f'name="{name}" group="{SIGHT_GROUP}" contype="0" conaffinity="0" pos="{x!r} {y!r} 0"'
+    if obstacle["shape"] == "box":
+        hx, hy = (h - SIGHT_MARGIN for h in obstacle["half_size"])
+        return f'<geom {common} type="box" size="{hx!r} {hy!r} {SIGHT_HEIGHT}"/>'
+    r = obstacle["radius"] - SIGHT_MARGIN
+    return f'<geom {common} type="cylinder" size="{r!r} {SIGHT_HEIGHT}"/>'
+
+
+def sight_model(obstacles: Sequence[dict]) -> mujoco.MjModel:
+    """A model holding only the sight geoms of `obstacles` (one arena at the origin)."""
+    geoms = "".join(sight_geom_xml(o, f"sight_{i}") for i, o in enumerate(obstacles))
+    return mujoco.MjModel.from_xml_string(f"<mujoco><worldbody>{geoms}</worldbody></mujoco>")
+
+
+def rays_blocked(
+    model: mujoco.MjModel, data: mujoco.MjData, a: np.ndarray, b: np.ndarray
+) -> np.ndarray:
+    """(P, E) bool: the ray from pursuer p at a[p] to evader e at b[e] meets a sight geom
+    before b[e]. a: (P, 2), b: (E, 2) metres in the model's frame; `data` must hold the
+    geoms' positions (`mj_forward` or a step since the last change)."""
+    a = np.asarray(a, dtype=np.float64)
+    b = np.asarray(b, dtype=np.float64)
+    n_rays = len(b)
+    out = np.zeros((len(a), n_rays), dtype=bool)
+    if n_rays == 0 or model.ngeom == 0:
+        return out
+    vec = np.zeros((n_rays, 3))
+    geomid = np.zeros(n_rays, dtype=np.int32)
+    dist = np.zeros(n_rays)
+    pnt = np.zeros(3)
+    for p, origin in enumerate(a):
+        pnt[:2] = origin
+        vec[:, :2] = b - origin
+        length = np.sqrt((vec[:, :2] ** 2).sum(-1))
+        cutoff = float(length.max()) + 1.0  # geoms farther than every target cannot block
+        mujoco.mj_multiRay(
+            model, data, pnt, vec.reshape(-1), _GROUPS, 1, -1, geomid, dist, None, n_rays, cutoff
+        )
+        # a pursuer on its evader's position sees it (no segment to block)
+        out[p] = (dist >= 0) & (dist <= 1) & (length > 0)
+    return out

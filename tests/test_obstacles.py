@@ -1,0 +1,143 @@
+"""Obstacles (docs/rules.md: Obstacles): validation and the geometric line-of-sight test,
+at its edges and against dense sampling of random segments."""
+
+import numpy as np
+import pytest
+
+from crs_mujoco.game.obstacles import check_obstacle, point_clearance, segments_blocked
+
+BOX = {"shape": "box", "center": [5.0, 5.0], "half_size": [1.0, 1.0]}  # [4, 6] x [4, 6]
+DISC = {"shape": "disc", "center": [5.0, 5.0], "radius": 1.0}
+EPS = 1e-9
+
+
+@pytest.mark.parametrize(
+    "a, b, blocked",
+    [
+        ((0, 5), (10, 5), True),  # straight through
+        ((0, 6), (10, 6), False),  # along the top face: touching does not block
+        ((0, 6 - EPS), (10, 6 - EPS), True),  # just inside the face
+        ((0, 6 + EPS), (10, 6 + EPS), False),
+        ((4, 8), (8, 4), False),  # through the corner (6, 6) only
+        ((4, 8 - EPS), (8, 4 - EPS), True),  # a hair inside the corner
+        ((0, 5), (4, 5), False),  # ends on the face
+        ((0, 5), (4 + EPS, 5), True),  # ends a hair inside
+        ((0, 5), (3.9, 5), False),  # stops short
+        ((5, 0), (5, 10), True),  # vertical, through
+        ((4, 0), (4, 10), False),  # vertical, along the west face
+        ((3, 3), (3, 3), False),  # a point outside
+    ],
+)
+def test_a_box_blocks_only_segments_through_its_interior(a, b, blocked):
+    assert segments_blocked(np.array(a, float), np.array(b, float), [BOX]) == blocked
+    assert segments_blocked(np.array(b, float), np.array(a, float), [BOX]) == blocked
+
+
+@pytest.mark.parametrize(
+    "a, b, blocked",
+    [
+        ((0, 5), (10, 5), True),
+        ((0, 6), (10, 6), False),  # tangent
+        ((0, 6 - 1e-6), (10, 6 - 1e-6), True),
+        ((0, 5), (4, 5), False),  # ends on the circle
+        ((0, 5), (4.001, 5), True),
+        ((2, 2), (3, 3), False),
+    ],
+)
+def test_a_disc_blocks_only_segments_through_its_interior(a, b, blocked):
+    assert segments_blocked(np.array(a, float), np.array(b, float), [DISC]) == blocked
+
+
+def test_no_obstacle_blocks_nothing_and_shapes_broadcast():
+    a = np.zeros((3, 4, 2))
+    b = np.full((4, 2), 10.0)
+    assert segments_blocked(a, b, []).shape == (3, 4) and not segments_blocked(a, b, []).any()
+    assert segments_blocked(a, b, [BOX]).all()  # the diagonal (0, 0) -> (10, 10)
+
+
+def _dense(a, b, obstacles, n=4001):
+    """Independent check: does any of n points along the segment lie strictly inside?"""
+    t = np.linspace(0, 1, n)[:, None]
+    p = a + t * (b - a)
+    inside = np.zeros(n, bool)
+    for o in obstacles:
+        c = np.array(o["center"])
+        if o["shape"] == "box":
+            h = np.array(o["half_size"])
+            inside |= (np.abs(p - c) < h).all(-1)
+        else:
+            inside |= ((p - c) ** 2).sum(-1) < o["radius"] ** 2
+    return inside.any()
+
+
+def _margin(a, b, o):
+    """How far the segment is from touching the obstacle's boundary only (ambiguous for
+    sampling): |distance from the segment to the centre minus the size|, roughly."""
+    c = np.array(o["center"])
+    d = b - a
+    t = np.clip(np.dot(c - a, d) / max(np.dot(d, d), 1e-12), 0, 1)
+    gap = np.linalg.norm(a + t * d - c)
+    size = o["radius"] if o["shape"] == "disc" else min(o["half_size"])
+    big = o["radius"] if o["shape"] == "disc" else np.linalg.norm(o["half_size"])
+    return min(abs(gap - size), abs(gap - big))
+
+
+def test_random_maps_agree_with_dense_sampling():
+    rng = np.random.default_rng(3)
+    checked = blocked = 0
+    for _ in range(40):
+        obstacles = []
+        for _ in range(rng.integers(1, 6)):
+            c = rng.uniform(10, 90, 2).tolist()
+            if rng.random() < 0.5:
+                obstacles.append(
+                    {"shape": "box", "center": c, "half_size": rng.uniform(1, 8, 2).tolist()}
+                )
+            else:
+                obstacles.append({"shape": "disc", "center": c, "radius": float(rng.uniform(1, 8))})
+        a = rng.uniform(0, 100, (50, 2))
+        b = rng.uniform(0, 100, (50, 2))
+        got = segments_blocked(a, b, obstacles)
+        for i in range(50):
+            if min(_margin(a[i], b[i], o) for o in obstacles) < 0.05:
+                continue  # too close to an edge for sampling to decide
+            assert got[i] == _dense(a[i], b[i], obstacles), (a[i], b[i], obstacles)
+            checked += 1
+            blocked += bool(got[i])
+    assert checked > 1500 and 0.1 < blocked / checked < 0.9  # both answers are exercised
+
+
+def test_clearance_is_the_distance_to_the_nearest_obstacle():
+    p = np.array([[8.0, 5.0], [5.0, 5.0], [8.0, 8.0]])
+    np.testing.assert_allclose(point_clearance(p, [BOX]), [2.0, 0.0, np.sqrt(8)])
+    np.testing.assert_allclose(point_clearance(p, [DISC]), [2.0, 0.0, np.sqrt(18) - 1])
+    assert point_clearance(p, []).tolist() == [np.inf] * 3
+
+
+@pytest.mark.parametrize(
+    "item, match",
+    [
+        ("box", "expected a dict"),
+        ({"shape": "triangle"}, r"shape='triangle' is invalid"),
+        ({"shape": "box", "center": [1, 2]}, r"half_size=None is invalid"),
+        ({"shape": "box", "center": [1, 2], "half_size": [1, 0]}, "numbers > 0"),
+        ({"shape": "disc", "center": [1], "radius": 1}, r"center=\[1\] is invalid"),
+        ({"shape": "disc", "center": [1, float("nan")], "radius": 1}, "finite numbers"),
+        ({"shape": "disc", "center": [1, 2], "radius": -1}, r"radius=-1 is invalid"),
+        (
+            {"shape": "disc", "center": [1, 2], "radius": 1, "height": 2},
+            r"unknown field\(s\) \['height'\]",
+        ),
+    ],
+)
+def test_bad_obstacles_name_the_field(item, match):
+    with pytest.raises(ValueError, match=match):
+        check_obstacle(item, "obstacles[0]")
+
+
+def test_obstacles_are_normalised_to_floats():
+    assert check_obstacle({"shape": "disc", "center": [1, 2], "radius": 3}) == {
+        "shape": "disc",
+        "center": [1.0, 2.0],
+        "radius": 3.0,
+    }
