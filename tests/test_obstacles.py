@@ -141,3 +141,77 @@ def test_obstacles_are_normalised_to_floats():
         "center": [1.0, 2.0],
         "radius": 3.0,
     }
+
+
+# -- maps and random boxes --------------------------------------------------------------
+def test_the_shipped_maps_load_as_obstacles_that_fit_the_arena():
+    from crs_mujoco.sim.obstacle_maps import load_map, map_names
+
+    assert map_names() == ["pillars", "rooms"]
+    pillars, rooms = load_map("pillars", (100, 100)), load_map("rooms", (100, 100))
+    assert len(pillars) == 9 and {o["shape"] for o in pillars} == {"disc"}
+    assert {o["radius"] for o in pillars} == {3.0}
+    assert len(rooms) == 6 and {o["shape"] for o in rooms} == {"box"}
+    for o in pillars + rooms:
+        assert check_obstacle(o) == o
+    # rooms: the inner walls block, the doorways (x or y in 20..28 and 72..80) do not
+    a = np.array([[25.0, 25.0], [10.0, 10.0], [24.0, 10.0], [10.0, 76.0]])
+    b = np.array([[75.0, 75.0], [10.0, 90.0], [24.0, 90.0], [90.0, 76.0]])
+    assert segments_blocked(a, b, rooms).tolist() == [True, True, False, False]
+    # pillars: the middle row's line passes through three pillars, the line between rows none
+    assert segments_blocked(np.array([1.0, 50.0]), np.array([99.0, 50.0]), pillars)
+    assert not segments_blocked(np.array([1.0, 37.5]), np.array([99.0, 37.5]), pillars)
+
+
+def test_maps_that_do_not_fit_or_do_not_exist_are_clear_errors(tmp_path, monkeypatch):
+    from crs_mujoco import resources
+    from crs_mujoco.sim import obstacle_maps
+
+    with pytest.raises(ValueError, match=r"geom 'pillar_se' does not fit in the 60 x 60 arena"):
+        obstacle_maps.load_map("pillars", (60, 60))
+    with pytest.raises(
+        ValueError, match=r"unknown obstacle map 'maze': the maps are \['pillars', 'rooms'\]"
+    ):
+        obstacle_maps.load_map("maze", (100, 100))
+    bad = {
+        "sphere": '<geom name="ball" type="sphere" size="1"/>',
+        "unnamed": '<geom type="box" size="1 1 1"/>',
+        "body": '<body name="b"><geom name="g" type="box" size="1 1 1"/></body>',
+    }
+    for name, body in bad.items():
+        (tmp_path / f"obstacles_{name}.xml").write_text(
+            f"<mujoco><worldbody>{body}</worldbody></mujoco>"
+        )
+    monkeypatch.setattr(resources, "models_dir", lambda: tmp_path)
+    obstacle_maps._read.cache_clear()
+    try:
+        with pytest.raises(ValueError, match=r"geom 'ball': type 'sphere' is not an obstacle"):
+            obstacle_maps.load_map("sphere", (100, 100))
+        with pytest.raises(ValueError, match="every geom of a map must be named"):
+            obstacle_maps.load_map("unnamed", (100, 100))
+        with pytest.raises(ValueError, match="geoms only, no bodies"):
+            obstacle_maps.load_map("body", (100, 100))
+    finally:
+        obstacle_maps._read.cache_clear()
+
+
+def test_random_boxes_come_from_their_uniforms_and_keep_off_the_boundary():
+    from crs_mujoco.game.obstacles import RANDOM_HALF_SIZE, RANDOM_MARGIN, bounds, random_boxes
+
+    u = np.random.default_rng(5).random((500, 4))
+    boxes = random_boxes(u, (100, 60))
+    assert len(boxes) == 500 and random_boxes(u, (100, 60)) == boxes
+    half = np.array([b["half_size"] for b in boxes])
+    assert half.min() >= RANDOM_HALF_SIZE[0] and half.max() < RANDOM_HALF_SIZE[1]
+    box = np.array([bounds(b) for b in boxes])
+    assert box[:, :2].min() >= RANDOM_MARGIN - 1e-9
+    assert (box[:, 2] <= 100 - RANDOM_MARGIN + 1e-9).all() and (
+        box[:, 3] <= 60 - RANDOM_MARGIN + 1e-9
+    ).all()
+    # the extremes of the uniforms reach the extremes of the ranges
+    lo, hi = (
+        random_boxes(np.zeros((1, 4)), (100, 100))[0],
+        random_boxes(np.full((1, 4), 1 - 1e-12), (100, 100))[0],
+    )
+    assert lo["half_size"] == [1.0, 1.0] and lo["center"] == [3.0, 3.0]
+    assert hi["center"][0] == pytest.approx(100 - RANDOM_MARGIN - 5.0)

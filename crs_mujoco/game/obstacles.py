@@ -68,6 +68,41 @@ def check_obstacle(item: Any, where: str = "obstacle") -> dict[str, Any]:
     return {"shape": "disc", "center": [float(c) for c in center], "radius": float(radius)}
 
 
+def bounds(obstacle: dict) -> tuple[float, float, float, float]:
+    """(x0, y0, x1, y1): the obstacle's bounding box."""
+    (x, y) = obstacle["center"]
+    hx, hy = obstacle["half_size"] if obstacle["shape"] == "box" else [obstacle["radius"]] * 2
+    return (x - hx, y - hy, x + hx, y + hy)
+
+
+def fits_arena(obstacle: dict, arena_size: tuple[int, int]) -> bool:
+    """The obstacle lies within [0, L] x [0, W]."""
+    x0, y0, x1, y1 = bounds(obstacle)
+    return x0 >= 0 and y0 >= 0 and x1 <= arena_size[0] and y1 <= arena_size[1]
+
+
+RANDOM_HALF_SIZE = (1.0, 5.0)
+"""Half sizes (metres) of the boxes of `random:N`, drawn uniformly per axis."""
+RANDOM_MARGIN = 2.0
+"""Metres kept free between a random box and the arena's boundary."""
+
+
+def random_boxes(u: np.ndarray, arena_size: tuple[int, int]) -> list[dict]:
+    """N axis-aligned boxes from (N, 4) uniforms in [0, 1): half sizes uniform in
+    RANDOM_HALF_SIZE, centres uniform where the box keeps RANDOM_MARGIN from the
+    boundary. Boxes may overlap one another."""
+    u = np.asarray(u, dtype=np.float64).reshape(-1, 4)
+    lo, hi = RANDOM_HALF_SIZE
+    half = lo + (hi - lo) * u[:, :2]
+    size = np.asarray(arena_size, dtype=np.float64)
+    low = RANDOM_MARGIN + half
+    centre = low + u[:, 2:] * (size - 2 * low)
+    return [
+        {"shape": "box", "center": c.tolist(), "half_size": h.tolist()}
+        for c, h in zip(centre, half)
+    ]
+
+
 def _boxes(obstacles: Sequence[dict]) -> tuple[np.ndarray, np.ndarray]:
     items = [o for o in obstacles if o["shape"] == "box"]
     centre = np.array([o["center"] for o in items], dtype=np.float64).reshape(-1, 2)
