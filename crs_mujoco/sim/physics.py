@@ -249,11 +249,15 @@ def tile_origins(num_envs: int, arena_size: tuple[int, int]) -> np.ndarray:
     return np.stack([(b % cols) * pitch[0], (b // cols) * pitch[1]], -1)
 
 
-def build_model(config: EnvConfig | Params, num_envs: int) -> mujoco.MjModel:
+def build_model(
+    config: EnvConfig | Params, num_envs: int, physical: bool = False
+) -> mujoco.MjModel:
     """Compile `num_envs` tiled copies of the env MJCF into one MjModel.
 
     With per-env `Params`, env b's tile is composed from its own config (its walls).
-    Names inside env b are prefixed `block_{b // TILE_BLOCK}/env_{b}/`.
+    Names inside env b are prefixed `block_{b // TILE_BLOCK}/env_{b}/`. `physical`
+    keeps gravity, actuation and contacts on (`sim/physical.py`); otherwise the grid
+    dynamics disables them.
     """
     params = as_params(config)
     config = params.shape
@@ -288,7 +292,7 @@ def build_model(config: EnvConfig | Params, num_envs: int) -> mujoco.MjModel:
     gc.collect()
     _release_freed_memory()
     model.opt.timestep = period_s / config.physics_substeps
-    if config.dynamics == "grid":
+    if config.dynamics == "grid" and not physical:
         model.opt.disableflags |= int(_GRID_DISABLE)
     return model
 

@@ -1,0 +1,110 @@
+"""The physical dynamics (sim/physical.py): inertia, the stiff limit, walls, determinism."""
+
+import numpy as np
+import pytest
+
+from crs_mujoco.game.config import EnvConfig
+from crs_mujoco.sim.physical import PhysicalArenas, PhysicalParams
+
+WALLED = EnvConfig(boundary="wall")
+START = np.array([[20.0, 20.0], [40.0, 40.0], [60.0, 60.0]])  # 2 pursuers, 1 evader
+
+
+def held(force: float, steps: int, move=(2, 0)) -> np.ndarray:
+    """Per-step x displacement of pursuer 0 holding `move` from rest."""
+    arenas = PhysicalArenas(
+        WALLED, 1, PhysicalParams(pursuer_max_force=force, evader_max_force=force)
+    )
+    arenas.set_positions(START[None])
+    moves = np.zeros((1, 3, 2), dtype=np.int64)
+    moves[0, 0] = move
+    xs = [20.0]
+    for _ in range(steps):
+        pos, _, _ = arenas.step(moves)
+        xs.append(pos[0, 0, 0])
+    return np.diff(xs)
+
+
+def test_from_rest_a_held_move_covers_less_at_first_and_converges_to_it():
+    steps = held(4.0, 5)
+    assert 0 < steps[0] < 2 and steps[-1] == pytest.approx(2.0, abs=1e-6)
+    slow = held(1.0, 5)
+    assert slow[0] < steps[0] and slow[1] < 2 - 1e-3  # a lower force limit converges later
+    assert slow[-1] == pytest.approx(2.0, abs=1e-6)
+    # a = F / m: with 4 N on 1 kg the body reaches 2 m/s in 0.5 s, so the first step
+    # covers 0.5 * 2 * 0.5 + 2 * 0.5 = 1.5 m, up to the discretisation into 20 substeps
+    assert steps[0] == pytest.approx(1.5, abs=0.06)
+
+
+def test_the_stiff_limit_follows_the_grid_trajectory():
+    """With a force limit of 10 kN the body reaches each commanded velocity in one substep
+    (1/20 of a step), so after each step it is within 2 x 1/20 of a cell of where the grid
+    rules put it, over a random sequence of moves with no contact."""
+    rng = np.random.default_rng(4)
+    arenas = PhysicalArenas(WALLED, 1, PhysicalParams(pursuer_max_force=1e4, evader_max_force=1e4))
+    arenas.set_positions(START[None])
+    grid = START.copy()
+    worst = 0.0
+    for _ in range(30):
+        moves = rng.integers(-1, 2, (1, 3, 2))
+        pos, _, _ = arenas.step(moves)
+        grid += moves[0]
+        worst = max(worst, float(np.abs(pos[0] - grid).max()))
+    assert worst <= 2 / 20 + 1e-9
+
+
+def test_walls_stop_bodies_and_flag_the_steps_with_contact():
+    arenas = PhysicalArenas(WALLED, 1)
+    arenas.set_positions(np.array([[[3.0, 50.0], [40.0, 40.0], [60.0, 60.0]]]))
+    moves = np.zeros((1, 3, 2), dtype=np.int64)
+    moves[0, 0] = (-2, 0)
+    flags, xs = [], []
+    for _ in range(6):
+        pos, _, touched = arenas.step(moves)
+        flags.append(touched[0].tolist())
+        xs.append(pos[0, 0, 0])
+    radius = 0.4
+    assert min(xs) > radius - 0.01  # soft contact: at most a centimetre into the wall
+    assert flags[-1] == [True, False, False] and not any(f[1] or f[2] for f in flags)
+    assert not flags[0][0]  # the first step ends short of the wall
+
+
+def test_capture_distance_is_the_closest_over_the_substeps_and_paths_cross():
+    arenas = PhysicalArenas(
+        WALLED, 1, PhysicalParams(pursuer_max_force=1e4, evader_max_force=1e4, agent_contacts=False)
+    )
+    # pursuer 0 and the evader swap places head on: their paths cross mid-step
+    arenas.set_positions(np.array([[[50.0, 50.0], [10.0, 10.0], [52.0, 50.0]]]))
+    moves = np.array([[[2, 0], [0, 0], [-2, 0]]])
+    pos, closest, _ = arenas.step(moves)
+    assert closest.shape == (1, 2, 1)
+    assert closest[0, 0, 0] < 0.25 and pos[0, 0, 0] > 51.5  # they met inside the step
+    assert closest[0, 1, 0] == pytest.approx(np.hypot(40, 40), abs=0.01)  # at the end of the step
+
+
+def test_same_moves_give_the_same_trajectory_and_a_batch_equals_its_envs_alone():
+    rng = np.random.default_rng(8)
+    moves = rng.integers(-2, 3, (15, 2, 3, 2))
+    starts = np.array([START, START + 5.0])
+
+    def run(n_envs, envs):
+        arenas = PhysicalArenas(WALLED, n_envs)
+        arenas.set_positions(starts[envs])
+        return np.stack([arenas.step(m[envs])[0] for m in moves])
+
+    both = run(2, [0, 1])
+    assert np.array_equal(both, run(2, [0, 1]))
+    np.testing.assert_allclose(both[:, 1:], run(1, [1]), rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"substeps": 0}, "substeps=0 is invalid"),
+        ({"pursuer_max_force": 0.0}, "pursuer_max_force=0.0 is invalid"),
+        ({"evader_max_force": float("inf")}, "evader_max_force=inf is invalid"),
+    ],
+)
+def test_bad_physical_knobs_name_the_field(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        PhysicalParams(**kwargs)
