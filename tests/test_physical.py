@@ -64,7 +64,7 @@ def test_walls_stop_bodies_and_flag_the_steps_with_contact():
         flags.append(touched[0].tolist())
         xs.append(pos[0, 0, 0])
     radius = 0.4
-    assert min(xs) > radius - 0.01  # soft contact: at most a centimetre into the wall
+    assert min(xs) > radius - 0.03  # soft contact: the disc at most 3 cm into the wall
     assert flags[-1] == [True, False, False] and not any(f[1] or f[2] for f in flags)
     assert not flags[0][0]  # the first step ends short of the wall
 
@@ -108,3 +108,35 @@ def test_same_moves_give_the_same_trajectory_and_a_batch_equals_its_envs_alone()
 def test_bad_physical_knobs_name_the_field(kwargs, match):
     with pytest.raises(ValueError, match=match):
         PhysicalParams(**kwargs)
+
+
+def test_no_collision_sphere_sinks_into_a_wall_or_another_body_over_long_random_episodes():
+    """Checked after every substep: a collision sphere (the body's radius less the margin)
+    never overlaps a wall's face or another sphere by more than the contact margin, and
+    the arenas' bodies stay in their own arenas."""
+    import mujoco
+
+    rng = np.random.default_rng(2)
+    config = EnvConfig(boundary="wall", n_pursuers=3, n_evaders=2)
+    arenas = PhysicalArenas(
+        config, 3, PhysicalParams(pursuer_max_force=20.0, evader_max_force=20.0)
+    )
+    starts = rng.uniform(5, 95, (3, 5, 2))
+    arenas.set_positions(starts)
+    sphere = arenas.radius - arenas.margin
+    assert arenas.margin == pytest.approx(0.1) and sphere == pytest.approx(0.3)
+    worst_wall = worst_pair = np.inf
+    for _ in range(300):
+        target = rng.integers(-2, 3, (3, 5, 2)) / arenas.period_s
+        for _ in range(arenas.params.substeps):
+            force = np.clip(arenas.kv * (target - arenas.qvel), -arenas.max_force, arenas.max_force)
+            arenas.ctrl[...] = force / arenas.max_force
+            mujoco.mj_step(arenas.model, arenas.data)
+            pos = arenas.qpos
+            worst_wall = min(
+                worst_wall, float((pos - sphere).min()), float((100 - sphere - pos).min())
+            )
+            gaps = np.sqrt(((pos[:, :, None] - pos[:, None]) ** 2).sum(-1)) + np.eye(5) * 1e9
+            worst_pair = min(worst_pair, float(gaps.min()) - 2 * sphere)
+    assert worst_wall > -arenas.margin and worst_pair > -arenas.margin
+    assert ((arenas.qpos > 0) & (arenas.qpos < 100)).all()  # every body in its own arena

@@ -13,6 +13,14 @@ with it accelerates at most at max_force / mass. A move (dx, dy) commands the ve
 one second, cut into `substeps` MuJoCo steps) for the whole step. Contacts are on:
 agents against the walls (when the arena has them) and against each other.
 
+Contacts are detected `margin` ahead: the most a body travels in one substep at the
+largest move (2 cells a step, so 2 / substeps metres). A body moving at 2 m/s with 20
+substeps of 0.05 s goes 0.1 m a substep, so a contact detected only at touching lets
+it sink up to 0.1 m into a wall before the solver pushes back (measured: 5 cm). With
+the margin, the solver holds each collision sphere about `margin` off what it touches;
+the collision sphere is the body's radius less the margin, so the body's disc ends up
+touching the wall, and no collision sphere penetrates by more than the margin.
+
 `PhysicalArenas.step` returns the positions (float64 metres), each pursuer-evader
 pair's smallest centre distance over the step's substeps (for capture "at any
 substep") and whether each agent touched a wall during the step (for the boundary
@@ -31,7 +39,11 @@ import mujoco
 import numpy as np
 
 from crs_mujoco.game.config import EnvConfig
+from crs_mujoco.game.moves import EVADER_MOVES
 from crs_mujoco.sim.physics import TILE_BLOCK, agent_names, build_model, tile_origins
+
+MAX_MOVE = float(np.sqrt((EVADER_MOVES**2).sum(-1)).max())
+"""Cells per control step of the longest move (2: the evaders' moves hold the pursuers')."""
 
 
 @dataclass(frozen=True)
@@ -105,6 +117,19 @@ class PhysicalArenas:
         self._wall = np.array(
             ["/wall_" in (self.model.geom(g).name or "") for g in range(self.model.ngeom)]
         )
+        # detect contacts one substep's largest travel ahead; shrink the collision spheres
+        # by as much, so that bodies still meet walls and each other at their radius
+        self.margin = MAX_MOVE / self.params.substeps
+        agent_geoms = self._agent_of_geom >= 0
+        self.radius = float(self.model.geom_size[agent_geoms, 0].max())
+        if self.margin >= self.radius:
+            raise ValueError(
+                f"substeps={self.params.substeps} is too few: a body would travel "
+                f"{self.margin:g} m a substep, more than its radius {self.radius:g} m"
+            )
+        self.model.geom_size[agent_geoms, 0] -= self.margin
+        self.model.geom_rbound[agent_geoms] -= self.margin
+        self.model.geom_margin[agent_geoms] = self.margin
         if not self.params.agent_contacts:
             agents = self._agent_of_geom >= 0
             self.model.geom_contype[agents] = 2
