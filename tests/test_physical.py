@@ -140,3 +140,65 @@ def test_no_collision_sphere_sinks_into_a_wall_or_another_body_over_long_random_
             worst_pair = min(worst_pair, float(gaps.min()) - 2 * sphere)
     assert worst_wall > -arenas.margin and worst_pair > -arenas.margin
     assert ((arenas.qpos > 0) & (arenas.qpos < 100)).all()  # every body in its own arena
+
+
+# -- obstacles ---------------------------------------------------------------------------
+BOXES = [
+    {"shape": "box", "center": [50.0, 50.0], "half_size": [5.0, 5.0]},
+    {"shape": "disc", "center": [20.0, 70.0], "radius": 3.0},
+]
+
+
+def test_sight_in_the_tiled_model_agrees_with_the_geometry_env_by_env():
+    from crs_mujoco.game.obstacles import random_boxes, segments_blocked
+
+    rng = np.random.default_rng(6)
+    config = EnvConfig(boundary="wall", n_pursuers=3, n_evaders=2)
+    per_env = [random_boxes(rng.random((6, 4)), (100, 100)) for _ in range(4)]
+    arenas = PhysicalArenas(config, 4, obstacles=per_env)
+    checked = blocked = 0
+    for _ in range(10):
+        for b in range(4):  # new obstacles for every env, as at a reset
+            arenas.set_obstacles(b, random_boxes(rng.random((6, 4)), (100, 100)))
+        arenas.set_positions(rng.uniform(1, 99, (4, 5, 2)))
+        got = arenas.sight_blocked()
+        for b in range(4):
+            pos = arenas.qpos[b]
+            want = segments_blocked(pos[:3, None], pos[None, 3:], arenas.obstacles(b))
+            assert np.array_equal(got[b], want)
+            checked += want.size
+            blocked += int(want.sum())
+    assert checked == 240 and 0.1 < blocked / checked < 0.9
+
+
+def test_obstacles_stop_bodies_at_their_faces_and_move_with_set_obstacles():
+    arenas = PhysicalArenas(WALLED, 1, obstacles=[BOXES])
+    assert arenas.obstacles(0) == BOXES
+    arenas.set_positions(np.array([[[30.0, 50.0], [20.0, 60.0], [90.0, 90.0]]]))
+    moves = np.array([[[2, 0], [0, 2], [0, 0]]])
+    for _ in range(12):
+        pos, _, touched = arenas.step(moves)
+    # the box's west face at x = 45, the disc's south point at y = 67: each body's disc
+    # ends touching it, within a centimetre (soft contact)
+    assert abs(pos[0, 0, 0] - (45 - 0.4)) < 0.01
+    assert abs(pos[0, 1, 1] - (67 - 0.4)) < 0.01
+    assert not touched[0, 0]  # an obstacle is not a wall: no boundary penalty
+    # moved away, the box no longer stops the pursuer, and sight follows it
+    arenas.set_obstacles(0, [dict(BOXES[0], center=[80.0, 20.0]), BOXES[1]])
+    assert not arenas.sight_blocked()[0, 0, 0]
+    for _ in range(3):
+        pos, _, _ = arenas.step(moves)
+    assert pos[0, 0, 0] > 49
+
+
+def test_obstacles_of_other_shapes_or_counts_are_refused():
+    arenas = PhysicalArenas(WALLED, 2, obstacles=[BOXES, BOXES])
+    with pytest.raises(
+        ValueError, match=r"shapes \['disc', 'box'\]; this model holds \['box', 'disc'\]"
+    ):
+        arenas.set_obstacles(1, BOXES[::-1])
+    with pytest.raises(ValueError, match=r"expected one list per env \(2\), got 1"):
+        PhysicalArenas(WALLED, 2, obstacles=[BOXES])
+    with pytest.raises(ValueError, match=r"obstacles\[0\]\[1\].radius=-1 is invalid"):
+        PhysicalArenas(WALLED, 1, obstacles=[[BOXES[0], dict(BOXES[1], radius=-1)]])
+    assert PhysicalArenas(WALLED, 1).sight_blocked().shape == (1, 2, 1)

@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import mujoco
@@ -40,7 +41,9 @@ import numpy as np
 
 from crs_mujoco.game.config import EnvConfig
 from crs_mujoco.game.moves import EVADER_MOVES
+from crs_mujoco.game.obstacles import check_obstacle
 from crs_mujoco.sim.physics import TILE_BLOCK, agent_names, build_model, tile_origins
+from crs_mujoco.sim.sight import SIGHT_HEIGHT, SIGHT_MARGIN, rays_blocked
 
 MAX_MOVE = float(np.sqrt((EVADER_MOVES**2).sum(-1)).max())
 """Cells per control step of the longest move (2: the evaders' moves hold the pursuers')."""
@@ -78,13 +81,26 @@ class PhysicalArenas:
     """`num_envs` arenas of `config` (its arena, teams and boundary) with physical bodies."""
 
     def __init__(
-        self, config: EnvConfig, num_envs: int, params: PhysicalParams | None = None
+        self,
+        config: EnvConfig,
+        num_envs: int,
+        params: PhysicalParams | None = None,
+        obstacles: Sequence[Sequence[dict]] | None = None,
     ) -> None:
+        """`obstacles`: per env, its obstacle dicts (`game/obstacles.py`); every env has
+        the same shapes in the same order (a map, or `random:N` boxes), placed as it says
+        (`set_obstacles` moves them later, e.g. per episode)."""
         self.config = config
         self.params = params or PhysicalParams()
         self.num_envs = num_envs
+        per_env = [list(o) for o in obstacles] if obstacles is not None else [[]] * num_envs
+        if len(per_env) != num_envs:
+            raise ValueError(
+                f"obstacles: expected one list per env ({num_envs}), got {len(per_env)}"
+            )
+        template = [check_obstacle(o, f"obstacles[0][{i}]") for i, o in enumerate(per_env[0])]
         base = dataclasses.replace(config, physics_substeps=self.params.substeps)
-        self.model = build_model(base, num_envs, physical=True)
+        self.model = build_model(base, num_envs, physical=True, obstacles=template)
         self.data = mujoco.MjData(self.model)
         n = config.n_agents
         self.n_pursuers = config.n_pursuers
@@ -137,6 +153,67 @@ class PhysicalArenas:
                 1  # walls (type 1) see agents, agents not each other
             )
         self.origins = tile_origins(num_envs, config.arena_size)
+        self._shapes = [o["shape"] for o in template]
+        self._obstacles: list[list[dict]] = [[] for _ in range(num_envs)]
+        self._geoms = np.array(
+            [
+                [
+                    [
+                        self.model.geom(f"block_{b // TILE_BLOCK}/env_{b}/{kind}_{i}").id
+                        for kind in ("obstacle", "sight")
+                    ]
+                    for i in range(len(template))
+                ]
+                for b in range(num_envs)
+            ],
+            dtype=np.int64,
+        ).reshape(num_envs, len(template), 2)
+        for b, items in enumerate(per_env):
+            self.set_obstacles(b, items, forward=False)
+        mujoco.mj_forward(self.model, self.data)
+
+    def obstacles(self, env: int) -> list[dict]:
+        """Env `env`'s obstacles, as dicts in arena coordinates (metres)."""
+        return [dict(o) for o in self._obstacles[env]]
+
+    def set_obstacles(self, env: int, obstacles: Sequence[dict], forward: bool = True) -> None:
+        """Move and resize env `env`'s obstacles (the same shapes, in the same order)."""
+        items = [check_obstacle(o, f"obstacles[{i}]") for i, o in enumerate(obstacles)]
+        shapes = [o["shape"] for o in items]
+        if shapes != self._shapes:
+            raise ValueError(
+                f"env {env}'s obstacles have the shapes {shapes}; this model holds {self._shapes}"
+            )
+        m = self.model
+        for (contact, sight), o in zip(self._geoms[env], items):
+            x, y = np.asarray(o["center"]) + self.origins[env]
+            for g, shrink, z in ((contact, 0.0, SIGHT_HEIGHT), (sight, SIGHT_MARGIN, 0.0)):
+                m.geom_pos[g] = (x, y, z)
+                if o["shape"] == "box":
+                    hx, hy = (h - shrink for h in o["half_size"])
+                    m.geom_size[g] = (hx, hy, SIGHT_HEIGHT)
+                    m.geom_aabb[g] = (0, 0, 0, hx, hy, SIGHT_HEIGHT)
+                    m.geom_rbound[g] = math.sqrt(hx * hx + hy * hy + SIGHT_HEIGHT**2)
+                else:
+                    r = o["radius"] - shrink
+                    m.geom_size[g] = (r, SIGHT_HEIGHT, 0)
+                    m.geom_aabb[g] = (0, 0, 0, r, r, SIGHT_HEIGHT)
+                    m.geom_rbound[g] = math.sqrt(r * r + SIGHT_HEIGHT**2)
+        self._obstacles[env] = items
+        if forward:
+            mujoco.mj_forward(m, self.data)
+
+    def sight_blocked(self) -> np.ndarray:
+        """(B, NP, NE) bool: each pursuer's link to each evader crosses an obstacle now
+        (MuJoCo ray casts against the sight geoms, `sim/sight.py`)."""
+        p = self.n_pursuers
+        out = np.zeros((self.num_envs, p, self.config.n_agents - p), dtype=bool)
+        if not self._shapes:
+            return out
+        world = self.qpos + self.origins[:, None]
+        for b in range(self.num_envs):
+            out[b] = rays_blocked(self.model, self.data, world[b, :p], world[b, p:])
+        return out
 
     def set_positions(self, positions: np.ndarray) -> None:
         """Place every agent at rest at `positions` (B, N, 2) metres."""

@@ -249,15 +249,57 @@ def tile_origins(num_envs: int, arena_size: tuple[int, int]) -> np.ndarray:
     return np.stack([(b % cols) * pitch[0], (b // cols) * pitch[1]], -1)
 
 
+def add_obstacle_geoms(spec: mujoco.MjSpec, obstacles) -> None:
+    """Give an arena's spec a contact geom `obstacle_{i}` and a sight geom `sight_{i}`
+    (`sim/sight.py`) per obstacle dict (`game/obstacles.py`)."""
+    from crs_mujoco.sim.sight import SIGHT_GROUP, SIGHT_HEIGHT, SIGHT_MARGIN
+
+    for i, o in enumerate(obstacles):
+        x, y = o["center"]
+        if o["shape"] == "box":
+            kind = mujoco.mjtGeom.mjGEOM_BOX
+            size, sight = (
+                [*o["half_size"], SIGHT_HEIGHT],
+                [h - SIGHT_MARGIN for h in o["half_size"]],
+            )
+            sight = [*sight, SIGHT_HEIGHT]
+        else:
+            kind = mujoco.mjtGeom.mjGEOM_CYLINDER
+            size, sight = (
+                [o["radius"], SIGHT_HEIGHT, 0],
+                [o["radius"] - SIGHT_MARGIN, SIGHT_HEIGHT, 0],
+            )
+        spec.worldbody.add_geom(
+            name=f"obstacle_{i}",
+            type=kind,
+            size=size,
+            pos=[x, y, SIGHT_HEIGHT],
+            group=2,
+            contype=1,
+            conaffinity=1,
+            rgba=[0.35, 0.33, 0.3, 1],
+        )
+        spec.worldbody.add_geom(
+            name=f"sight_{i}",
+            type=kind,
+            size=sight,
+            pos=[x, y, 0.0],
+            group=SIGHT_GROUP,
+            contype=0,
+            conaffinity=0,
+        )
+
+
 def build_model(
-    config: EnvConfig | Params, num_envs: int, physical: bool = False
+    config: EnvConfig | Params, num_envs: int, physical: bool = False, obstacles=None
 ) -> mujoco.MjModel:
     """Compile `num_envs` tiled copies of the env MJCF into one MjModel.
 
     With per-env `Params`, env b's tile is composed from its own config (its walls).
     Names inside env b are prefixed `block_{b // TILE_BLOCK}/env_{b}/`. `physical`
     keeps gravity, actuation and contacts on (`sim/physical.py`); otherwise the grid
-    dynamics disables them.
+    dynamics disables them. `obstacles`: one list of obstacle dicts, given to every
+    arena (`add_obstacle_geoms`; `PhysicalArenas.set_obstacles` moves them per env).
     """
     params = as_params(config)
     config = params.shape
@@ -268,6 +310,8 @@ def build_model(
         key = (cfg.arena_size, cfg.n_pursuers, cfg.n_evaders, cfg.boundary)
         if key not in children:
             children[key] = env_spec(cfg)
+            if obstacles:
+                add_obstacle_geoms(children[key], obstacles)
         return children[key]
 
     child = child_of(0)
@@ -313,6 +357,7 @@ def env_xml_header(child: mujoco.MjSpec) -> str:
         mujoco.mjtIntegrator.mjINT_IMPLICIT: "implicit",
         mujoco.mjtIntegrator.mjINT_IMPLICITFAST: "implicitfast",
     }[child.option.integrator]
+
     def vec(values) -> str:
         return " ".join(repr(float(v)) for v in values)
 
