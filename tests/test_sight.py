@@ -91,3 +91,21 @@ def test_one_call_casts_every_pursuer_to_every_evader_and_bodies_never_block():
     # the agent's body at (2.5, 5) lies on the first two rays of pursuer 0 and blocks neither
     assert got.tolist() == [[True, False, False], [False, False, False]]
     assert rays_blocked(sight_model([]), data, a, b).shape == (2, 3)
+
+
+def test_the_batched_casts_equal_the_casts_group_by_group():
+    from crs_mujoco.sim.sight import rays_blocked_batch
+
+    rng = np.random.default_rng(12)
+    obstacles = random_map(rng) + random_map(rng)
+    model = sight_model(obstacles)
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    a = rng.uniform(0, 100, (5, 3, 2))
+    b = rng.uniform(0, 100, (5, 2, 2))
+    b[0, 0] = a[0, 0]  # a pursuer on its evader
+    got = rays_blocked_batch(model, data, a, b)
+    assert got.shape == (5, 3, 2) and not got[0, 0, 0]
+    for g in range(5):
+        assert np.array_equal(got[g], rays_blocked(model, data, a[g], b[g]))
+    assert got.any() and not got.all()

@@ -226,7 +226,9 @@ class BatchedPursuit:
         zeros) when no rule of the batch draws, which saves deriving them at every reset."""
         if not sensor.model_for(self.params).draws:
             return None
-        return streams.episode_keys(self.seed_entropy[envs], self.seed_key[envs], self.episode[envs])
+        return streams.episode_keys(
+            self.seed_entropy[envs], self.seed_key[envs], self.episode[envs]
+        )
 
     def _fresh(self, envs: np.ndarray) -> State:
         rngs = [self.episode_rng(b, self.episode[b]) for b in envs]

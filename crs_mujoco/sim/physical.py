@@ -42,8 +42,14 @@ import numpy as np
 from crs_mujoco.game.config import EnvConfig
 from crs_mujoco.game.moves import EVADER_MOVES
 from crs_mujoco.game.obstacles import check_obstacle
-from crs_mujoco.sim.physics import TILE_BLOCK, agent_names, build_model, tile_origins
-from crs_mujoco.sim.sight import SIGHT_HEIGHT, SIGHT_MARGIN, rays_blocked
+from crs_mujoco.sim.physics import (
+    OBSTACLE_HEIGHT,
+    TILE_BLOCK,
+    agent_names,
+    build_model,
+    tile_origins,
+)
+from crs_mujoco.sim.sight import SightModels, place_geom
 
 MAX_MOVE = float(np.sqrt((EVADER_MOVES**2).sum(-1)).max())
 """Cells per control step of the longest move (2: the evaders' moves hold the pursuers')."""
@@ -158,16 +164,14 @@ class PhysicalArenas:
         self._geoms = np.array(
             [
                 [
-                    [
-                        self.model.geom(f"block_{b // TILE_BLOCK}/env_{b}/{kind}_{i}").id
-                        for kind in ("obstacle", "sight")
-                    ]
+                    self.model.geom(f"block_{b // TILE_BLOCK}/env_{b}/obstacle_{i}").id
                     for i in range(len(template))
                 ]
                 for b in range(num_envs)
             ],
             dtype=np.int64,
-        ).reshape(num_envs, len(template), 2)
+        ).reshape(num_envs, len(template))
+        self._sight = SightModels([template] * num_envs)
         for b, items in enumerate(per_env):
             self.set_obstacles(b, items, forward=False)
         mujoco.mj_forward(self.model, self.data)
@@ -184,24 +188,15 @@ class PhysicalArenas:
             raise ValueError(
                 f"env {env}'s obstacles have the shapes {shapes}; this model holds {self._shapes}"
             )
-        m = self.model
-        for (contact, sight), o in zip(self._geoms[env], items):
+        for geom, o in zip(self._geoms[env], items):
             x, y = np.asarray(o["center"]) + self.origins[env]
-            for g, shrink, z in ((contact, 0.0, SIGHT_HEIGHT), (sight, SIGHT_MARGIN, 0.0)):
-                m.geom_pos[g] = (x, y, z)
-                if o["shape"] == "box":
-                    hx, hy = (h - shrink for h in o["half_size"])
-                    m.geom_size[g] = (hx, hy, SIGHT_HEIGHT)
-                    m.geom_aabb[g] = (0, 0, 0, hx, hy, SIGHT_HEIGHT)
-                    m.geom_rbound[g] = math.sqrt(hx * hx + hy * hy + SIGHT_HEIGHT**2)
-                else:
-                    r = o["radius"] - shrink
-                    m.geom_size[g] = (r, SIGHT_HEIGHT, 0)
-                    m.geom_aabb[g] = (0, 0, 0, r, r, SIGHT_HEIGHT)
-                    m.geom_rbound[g] = math.sqrt(r * r + SIGHT_HEIGHT**2)
+            place_geom(
+                self.model, geom, {**o, "center": [x, y]}, 0.0, OBSTACLE_HEIGHT, OBSTACLE_HEIGHT
+            )
+        self._sight.set(env, items)
         self._obstacles[env] = items
         if forward:
-            mujoco.mj_forward(m, self.data)
+            mujoco.mj_forward(self.model, self.data)
 
     def sight_blocked(self) -> np.ndarray:
         """(B, NP, NE) bool: each pursuer's link to each evader crosses an obstacle now
@@ -210,10 +205,7 @@ class PhysicalArenas:
         out = np.zeros((self.num_envs, p, self.config.n_agents - p), dtype=bool)
         if not self._shapes:
             return out
-        world = self.qpos + self.origins[:, None]
-        for b in range(self.num_envs):
-            out[b] = rays_blocked(self.model, self.data, world[b, :p], world[b, p:])
-        return out
+        return self._sight.blocked(self.qpos[:, :p], self.qpos[:, p:])
 
     def set_positions(self, positions: np.ndarray) -> None:
         """Place every agent at rest at `positions` (B, N, 2) metres."""

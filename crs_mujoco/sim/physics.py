@@ -249,44 +249,28 @@ def tile_origins(num_envs: int, arena_size: tuple[int, int]) -> np.ndarray:
     return np.stack([(b % cols) * pitch[0], (b // cols) * pitch[1]], -1)
 
 
-def add_obstacle_geoms(spec: mujoco.MjSpec, obstacles) -> None:
-    """Give an arena's spec a contact geom `obstacle_{i}` and a sight geom `sight_{i}`
-    (`sim/sight.py`) per obstacle dict (`game/obstacles.py`)."""
-    from crs_mujoco.sim.sight import SIGHT_GROUP, SIGHT_HEIGHT, SIGHT_MARGIN
+OBSTACLE_HEIGHT = 0.5
+"""Half-height of the obstacle geoms, metres (drawing only: the agents move in the plane)."""
 
+
+def add_obstacle_geoms(spec: mujoco.MjSpec, obstacles) -> None:
+    """Give an arena's spec a contact geom `obstacle_{i}` per obstacle dict
+    (`game/obstacles.py`): a box, or a cylinder for a disc."""
     for i, o in enumerate(obstacles):
         x, y = o["center"]
         if o["shape"] == "box":
-            kind = mujoco.mjtGeom.mjGEOM_BOX
-            size, sight = (
-                [*o["half_size"], SIGHT_HEIGHT],
-                [h - SIGHT_MARGIN for h in o["half_size"]],
-            )
-            sight = [*sight, SIGHT_HEIGHT]
+            kind, size = mujoco.mjtGeom.mjGEOM_BOX, [*o["half_size"], OBSTACLE_HEIGHT]
         else:
-            kind = mujoco.mjtGeom.mjGEOM_CYLINDER
-            size, sight = (
-                [o["radius"], SIGHT_HEIGHT, 0],
-                [o["radius"] - SIGHT_MARGIN, SIGHT_HEIGHT, 0],
-            )
+            kind, size = mujoco.mjtGeom.mjGEOM_CYLINDER, [o["radius"], OBSTACLE_HEIGHT, 0]
         spec.worldbody.add_geom(
             name=f"obstacle_{i}",
             type=kind,
             size=size,
-            pos=[x, y, SIGHT_HEIGHT],
+            pos=[x, y, OBSTACLE_HEIGHT],
             group=2,
             contype=1,
             conaffinity=1,
             rgba=[0.35, 0.33, 0.3, 1],
-        )
-        spec.worldbody.add_geom(
-            name=f"sight_{i}",
-            type=kind,
-            size=sight,
-            pos=[x, y, 0.0],
-            group=SIGHT_GROUP,
-            contype=0,
-            conaffinity=0,
         )
 
 

@@ -18,6 +18,7 @@ Rays from one pursuer to all its evaders go out in one `mj_multiRay` call.
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Sequence
 
 import mujoco
@@ -46,10 +47,102 @@ def sight_geom_xml(obstacle: dict, name: str, origin: Sequence[float] = (0.0, 0.
     return f'<geom {common} type="cylinder" size="{r!r} {SIGHT_HEIGHT}"/>'
 
 
+def place_geom(
+    model: mujoco.MjModel, geom: int, obstacle: dict, shrink: float, z: float, height: float
+) -> None:
+    """Move and resize geom `geom` of `model` to `obstacle` (its shape must match), less
+    `shrink` on every side, with its bounding sphere and box updated."""
+    x, y = obstacle["center"]
+    model.geom_pos[geom] = (x, y, z)
+    if obstacle["shape"] == "box":
+        hx, hy = (h - shrink for h in obstacle["half_size"])
+        model.geom_size[geom] = (hx, hy, height)
+        model.geom_aabb[geom] = (0, 0, 0, hx, hy, height)
+        model.geom_rbound[geom] = float(np.sqrt(hx * hx + hy * hy + height * height))
+    else:
+        r = obstacle["radius"] - shrink
+        model.geom_size[geom] = (r, height, 0)
+        model.geom_aabb[geom] = (0, 0, 0, r, r, height)
+        model.geom_rbound[geom] = float(np.sqrt(r * r + height * height))
+
+
+class SightModels:
+    """One small model of sight geoms per env (ray casts test every geom of a model, so
+    each env casts against its own obstacles only, not the whole tiled model's)."""
+
+    def __init__(self, per_env: Sequence[Sequence[dict]]) -> None:
+        template = list(per_env[0])
+        self.shapes = [o["shape"] for o in template]
+        base = sight_model(template)
+        self.models = [base] + [copy.copy(base) for _ in range(len(per_env) - 1)]
+        self.datas = [mujoco.MjData(m) for m in self.models]
+        for env, items in enumerate(per_env):
+            self.set(env, items)
+
+    def set(self, env: int, obstacles: Sequence[dict]) -> None:
+        """Env `env`'s obstacles (the same shapes in the same order)."""
+        model = self.models[env]
+        for g, o in enumerate(obstacles):
+            place_geom(model, g, o, SIGHT_MARGIN, 0.0, SIGHT_HEIGHT)
+        mujoco.mj_kinematics(model, self.datas[env])
+
+    def blocked(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """(B, P, E) bool: pursuer p of env g at a[g, p] sees evader e at b[g, e] through
+        an obstacle (arena metres)."""
+        B, P, E = a.shape[0], a.shape[1], b.shape[1]
+        out = np.zeros((B, P, E), dtype=bool)
+        if not self.shapes:
+            return out
+        for g in range(B):
+            out[g] = rays_blocked(self.models[g], self.datas[g], a[g], b[g])
+        return out
+
+
 def sight_model(obstacles: Sequence[dict]) -> mujoco.MjModel:
     """A model holding only the sight geoms of `obstacles` (one arena at the origin)."""
     geoms = "".join(sight_geom_xml(o, f"sight_{i}") for i, o in enumerate(obstacles))
     return mujoco.MjModel.from_xml_string(f"<mujoco><worldbody>{geoms}</worldbody></mujoco>")
+
+
+def rays_blocked_batch(
+    model: mujoco.MjModel, data: mujoco.MjData, a: np.ndarray, b: np.ndarray
+) -> np.ndarray:
+    """(B, P, E) bool: `rays_blocked` for B groups at once (a: (B, P, 2), b: (B, E, 2),
+    world metres): the vectors are prepared in one pass, then one `mj_multiRay` per
+    pursuer and group."""
+    a = np.ascontiguousarray(a, dtype=np.float64)
+    b = np.asarray(b, dtype=np.float64)
+    B, P, E = a.shape[0], a.shape[1], b.shape[1]
+    out = np.zeros((B, P, E), dtype=bool)
+    if E == 0 or P == 0 or model.ngeom == 0:
+        return out
+    vec = np.zeros((B, P, E, 3))
+    vec[..., :2] = b[:, None] - a[:, :, None]
+    length = np.sqrt((vec[..., :2] ** 2).sum(-1))
+    cutoff = length.max(-1) + 1.0  # (B, P)
+    pnt = np.zeros((B, P, 3))
+    pnt[..., :2] = a
+    dist = np.zeros((B, P, E))
+    geomid = np.zeros(E, dtype=np.int32)
+    flat_vec = vec.reshape(B, P, E * 3)
+    ray = mujoco.mj_multiRay
+    for g in range(B):
+        for p in range(P):
+            ray(
+                model,
+                data,
+                pnt[g, p],
+                flat_vec[g, p],
+                _GROUPS,
+                1,
+                -1,
+                geomid,
+                dist[g, p],
+                None,
+                E,
+                cutoff[g, p],
+            )
+    return (dist >= 0) & (dist <= 1) & (length > 0)
 
 
 def rays_blocked(
