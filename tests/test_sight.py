@@ -93,19 +93,21 @@ def test_one_call_casts_every_pursuer_to_every_evader_and_bodies_never_block():
     assert rays_blocked(sight_model([]), data, a, b).shape == (2, 3)
 
 
-def test_the_batched_casts_equal_the_casts_group_by_group():
-    from crs_mujoco.sim.sight import rays_blocked_batch
+def test_per_env_sight_models_answer_as_each_env_alone_and_follow_moved_obstacles():
+    from crs_mujoco.game.obstacles import random_boxes
+    from crs_mujoco.sim.sight import SightModels
 
     rng = np.random.default_rng(12)
-    obstacles = random_map(rng) + random_map(rng)
-    model = sight_model(obstacles)
-    data = mujoco.MjData(model)
-    mujoco.mj_forward(model, data)
-    a = rng.uniform(0, 100, (5, 3, 2))
-    b = rng.uniform(0, 100, (5, 2, 2))
+    per_env = [random_boxes(rng.random((5, 4)), (100, 100)) for _ in range(4)]
+    models = SightModels(per_env)
+    a = rng.uniform(0, 100, (4, 3, 2))
+    b = rng.uniform(0, 100, (4, 2, 2))
     b[0, 0] = a[0, 0]  # a pursuer on its evader
-    got = rays_blocked_batch(model, data, a, b)
-    assert got.shape == (5, 3, 2) and not got[0, 0, 0]
-    for g in range(5):
-        assert np.array_equal(got[g], rays_blocked(model, data, a[g], b[g]))
-    assert got.any() and not got.all()
+    got = models.blocked(a, b)
+    assert got.shape == (4, 3, 2) and not got[0, 0, 0] and got.any() and not got.all()
+    for g in range(4):
+        assert np.array_equal(got[g], cast(per_env[g], a[g], b[g]))
+        assert np.array_equal(got[g], segments_blocked(a[g][:, None], b[g][None], per_env[g]))
+    moved = random_boxes(rng.random((5, 4)), (100, 100))
+    models.set(2, moved)
+    assert np.array_equal(models.blocked(a, b)[2], cast(moved, a[2], b[2]))

@@ -104,47 +104,6 @@ def sight_model(obstacles: Sequence[dict]) -> mujoco.MjModel:
     return mujoco.MjModel.from_xml_string(f"<mujoco><worldbody>{geoms}</worldbody></mujoco>")
 
 
-def rays_blocked_batch(
-    model: mujoco.MjModel, data: mujoco.MjData, a: np.ndarray, b: np.ndarray
-) -> np.ndarray:
-    """(B, P, E) bool: `rays_blocked` for B groups at once (a: (B, P, 2), b: (B, E, 2),
-    world metres): the vectors are prepared in one pass, then one `mj_multiRay` per
-    pursuer and group."""
-    a = np.ascontiguousarray(a, dtype=np.float64)
-    b = np.asarray(b, dtype=np.float64)
-    B, P, E = a.shape[0], a.shape[1], b.shape[1]
-    out = np.zeros((B, P, E), dtype=bool)
-    if E == 0 or P == 0 or model.ngeom == 0:
-        return out
-    vec = np.zeros((B, P, E, 3))
-    vec[..., :2] = b[:, None] - a[:, :, None]
-    length = np.sqrt((vec[..., :2] ** 2).sum(-1))
-    cutoff = length.max(-1) + 1.0  # (B, P)
-    pnt = np.zeros((B, P, 3))
-    pnt[..., :2] = a
-    dist = np.zeros((B, P, E))
-    geomid = np.zeros(E, dtype=np.int32)
-    flat_vec = vec.reshape(B, P, E * 3)
-    ray = mujoco.mj_multiRay
-    for g in range(B):
-        for p in range(P):
-            ray(
-                model,
-                data,
-                pnt[g, p],
-                flat_vec[g, p],
-                _GROUPS,
-                1,
-                -1,
-                geomid,
-                dist[g, p],
-                None,
-                E,
-                cutoff[g, p],
-            )
-    return (dist >= 0) & (dist <= 1) & (length > 0)
-
-
 def rays_blocked(
     model: mujoco.MjModel, data: mujoco.MjData, a: np.ndarray, b: np.ndarray
 ) -> np.ndarray:
