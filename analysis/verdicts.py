@@ -128,6 +128,13 @@ def monotone_decrease(x: Sequence[float], est: np.ndarray, reps: np.ndarray) -> 
     return {"rho": rho, "rho_ci95": ci, "verdict": verdict}
 
 
+def _at(curve: tuple, xs: Sequence) -> tuple:
+    """A curve (x, est (n,), reps (B, n)) at the x values `xs` only."""
+    x, est, reps = curve
+    idx = [list(x).index(v) for v in xs]
+    return list(xs), np.asarray(est)[idx], np.asarray(reps)[:, idx]
+
+
 def softening(x: Sequence[float], small: tuple, large: tuple) -> dict:
     """Claim 2: slope(large team) - slope(small team); each team (est (n,), reps (B, n))."""
     d = float(slope(x, np.asarray(large[0])[None])[0] - slope(x, np.asarray(small[0])[None])[0])
@@ -355,7 +362,12 @@ def all_verdicts(pts) -> dict:
                 continue
             small = delay[(setting, scenario, teams[0])]
             large = delay[(setting, scenario, teams[-1])]
-            stats = softening(small[0], small[1:], large[1:])
+            # a grid still running may hold more tau values for one team: compare the shared
+            common = [x for x in small[0] if x in set(large[0])]
+            if len(common) < 2:
+                continue
+            small, large = (_at(curve, common) for curve in (small, large))
+            stats = softening(common, small[1:], large[1:])
             soft.append(
                 {
                     "setting": setting,

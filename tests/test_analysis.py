@@ -434,3 +434,17 @@ def test_the_committed_results_record_how_to_rebuild_them():
         assert opts["replicates"] >= 1000, folder
         experiments = opts["experiments"]
         assert experiments is None or set(experiments) <= set(aggregate.EXPERIMENTS), folder
+
+
+def test_a_grid_still_running_is_analysed_on_the_cells_it_has(tmp_path):
+    """One team at 10 taus, the other at 3 (a sweep half done): the softening claim
+    compares the shared taus, the rest runs as usual."""
+    rows = curve_rows("delay", "tau", TAUS, np.linspace(0.9, 0.3, 10), team=(1, 1), seeds=2)
+    rows += curve_rows("delay", "tau", TAUS[:3], [0.9, 0.8, 0.7], team=(3, 1), seeds=2)
+    src = tmp_path / "rows.jsonl.gz"
+    aggregate.write_rows(src, rows)
+    result = aggregate.analyze([src], tmp_path / "out", replicates=200, figures=False)
+    (panel,) = result["claims"]["pursuers_soften_delay"]["panels"]
+    assert panel["team"] == "1P vs 3P against 1E"
+    assert panel["slope_small"] == pytest.approx(-0.6 / 9, abs=1e-9)  # over tau 1-3 only
+    assert panel["slope_large"] == pytest.approx(-0.1, abs=1e-9)
