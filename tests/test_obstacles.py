@@ -215,3 +215,45 @@ def test_random_boxes_come_from_their_uniforms_and_keep_off_the_boundary():
     )
     assert lo["half_size"] == [1.0, 1.0] and lo["center"] == [3.0, 3.0]
     assert hi["center"][0] == pytest.approx(100 - RANDOM_MARGIN - 5.0)
+
+
+@pytest.mark.parametrize(
+    "value, parsed",
+    [
+        ("none", ("none", None)),
+        ("rooms", ("map", "rooms")),
+        ("random:1", ("random", 1)),
+        ("random:32", ("random", 32)),
+    ],
+)
+def test_the_obstacles_knob_takes_none_a_map_or_random_n(value, parsed):
+    from crs_mujoco.game.obstacles import parse_obstacles
+
+    assert parse_obstacles(value, ["pillars", "rooms"]) == parsed
+
+
+@pytest.mark.parametrize(
+    "value", ["random:0", "random:33", "random:", "random:2.5", "maze", "", None, 3]
+)
+def test_a_bad_obstacles_value_lists_what_is_allowed(value):
+    from crs_mujoco.game.obstacles import parse_obstacles
+
+    with pytest.raises(
+        ValueError,
+        match=r"obstacles=.* is invalid: expected 'none', a map \('pillars', 'rooms'\) or 'random:N' with 1 <= N <= 32",
+    ):
+        parse_obstacles(value, ["pillars", "rooms"])
+
+
+def test_an_episodes_random_obstacles_depend_on_its_seed_only():
+    from crs_mujoco.game.obstacles import episode_obstacles
+    from crs_mujoco.game.streams import episode_keys
+
+    keys = episode_keys(np.array([7, 7, 8]), np.array([0, 0, 0]), np.array([0, 1, 0]))
+    batch = episode_obstacles(keys, 3, (100, 100))
+    assert len(batch) == 3 and all(len(b) == 3 for b in batch)
+    alone = episode_obstacles(keys[1:2], 3, (100, 100))
+    assert alone[0] == batch[1]  # the same episode alone or in a batch
+    assert batch[0] != batch[1] and batch[0] != batch[2]  # another episode, another seed
+    # more boxes keep the first ones: box k depends on its own draws only
+    assert episode_obstacles(keys, 5, (100, 100))[0][:3] == batch[0]

@@ -103,6 +103,41 @@ def random_boxes(u: np.ndarray, arena_size: tuple[int, int]) -> list[dict]:
     ]
 
 
+RANDOM_MAX = 32
+"""Most boxes `random:N` may ask for (32 boxes of up to 10 x 10 m cover at most a third
+of the paper's arena)."""
+
+
+def parse_obstacles(value: object, maps: Sequence[str]) -> tuple[str, object]:
+    """The `obstacles` knob: ("none", None), ("map", name) for a map of `maps`, or
+    ("random", N) for "random:N" (N boxes drawn per episode, 1 <= N <= RANDOM_MAX)."""
+    allowed = f"'none', a map ({', '.join(repr(m) for m in maps)}) or 'random:N' with 1 <= N <= {RANDOM_MAX}"
+    if not isinstance(value, str):
+        raise ValueError(f"obstacles={value!r} is invalid: expected {allowed}")
+    if value == "none":
+        return ("none", None)
+    if value in maps:
+        return ("map", value)
+    if value.startswith("random:"):
+        count = value.removeprefix("random:")
+        if count.isdigit() and 1 <= int(count) <= RANDOM_MAX:
+            return ("random", int(count))
+    raise ValueError(f"obstacles={value!r} is invalid: expected {allowed}")
+
+
+def episode_obstacles(
+    keys: np.ndarray, count: int, arena_size: tuple[int, int]
+) -> list[list[dict]]:
+    """Each env's `random:count` boxes for the episodes whose stream keys are `keys`
+    ((B, 2) uint32, `streams.episode_keys`): drawn at step 0 with purpose
+    `streams.OBSTACLES`, so an episode's obstacles depend only on its seed."""
+    from crs_mujoco.game.streams import OBSTACLES, uniforms
+
+    keys = np.asarray(keys, dtype=np.uint32).reshape(-1, 2)
+    u = uniforms(keys, np.zeros(len(keys), dtype=np.int64), OBSTACLES, 4 * count)
+    return [random_boxes(row.reshape(count, 4), arena_size) for row in u]
+
+
 def _boxes(obstacles: Sequence[dict]) -> tuple[np.ndarray, np.ndarray]:
     items = [o for o in obstacles if o["shape"] == "box"]
     centre = np.array([o["center"] for o in items], dtype=np.float64).reshape(-1, 2)

@@ -16,6 +16,8 @@ import numpy as np
 
 SENSOR = 1
 """`purpose` of the sensor's draws."""
+OBSTACLES = 2
+"""`purpose` of the draws of an episode's random obstacles (`obstacles="random:N"`, at t = 0)."""
 KEY_SPAWN = 1
 """Counter word that marks the derivation of an episode's stream key from its seed."""
 
