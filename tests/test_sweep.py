@@ -451,3 +451,19 @@ def test_a_sweep_adopts_committed_rows_and_trains_only_what_they_lack(tiny, tmp_
                 str(again),
             ]
         )
+
+
+def test_the_full_protocol_script_names_presets_that_exist_and_parses():
+    import re
+    import subprocess
+    from pathlib import Path
+
+    script = Path(__file__).parents[1] / "scripts" / "full_protocol.sh"
+    assert subprocess.run(["bash", "-n", str(script)]).returncode == 0
+    text = script.read_text()
+    presets = set(re.findall(r"\b(delay_one_evader|delay_two_evaders|r0|radius|ratio)\b", text))
+    assert presets == {"delay_one_evader", "delay_two_evaders", "r0", "radius", "ratio"}
+    for name in presets:
+        assert grid.expand([name], "walled-paper")
+    # the second grid adopts the first one's rows: the same folder name
+    assert '--rows-from "$OUT/fig9-$SETTING"' in text and '--out "$OUT/fig9-$SETTING"' in text
