@@ -257,3 +257,18 @@ def test_an_episodes_random_obstacles_depend_on_its_seed_only():
     assert batch[0] != batch[1] and batch[0] != batch[2]  # another episode, another seed
     # more boxes keep the first ones: box k depends on its own draws only
     assert episode_obstacles(keys, 5, (100, 100))[0][:3] == batch[0]
+
+
+def test_the_envs_report_their_obstacles_none_under_the_grid_rules():
+    from crs_mujoco.game.config import EnvConfig
+    from crs_mujoco.sim.batched import BatchedPursuit
+    from crs_mujoco.sim.pettingzoo import PursuitEnv
+
+    batch = BatchedPursuit([EnvConfig(), EnvConfig(boundary="wall")], 2)
+    assert batch.obstacles(0) == [] and batch.obstacles(1) == []
+    for bad in (2, -1, 1.5, "0"):
+        with pytest.raises(ValueError, match=r"env_index=.* is invalid: expected an integer in 0..1"):
+            batch.obstacles(bad)
+    env = PursuitEnv(EnvConfig())
+    env.reset(seed=0)
+    assert env.obstacles() == []

@@ -168,6 +168,15 @@ class BatchedPursuit:
         self._done = np.zeros(self.num_envs, dtype=bool)
 
     # -- state ------------------------------------------------------------------------
+    def obstacles(self, env_index: int) -> list[dict]:
+        """Env `env_index`'s obstacles in its current episode, as dicts (`game/obstacles.py`):
+        none under the grid rules (`Arena.obstacles`)."""
+        if not (isinstance(env_index, numbers.Integral) and 0 <= env_index < self.num_envs):
+            raise ValueError(
+                f"env_index={env_index!r} is invalid: expected an integer in 0..{self.num_envs - 1}"
+            )
+        return self.params.config_of(int(env_index)).arena.obstacles()
+
     @property
     def state(self) -> State:
         """The current batch state (read-only view of the game)."""

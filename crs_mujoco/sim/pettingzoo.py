@@ -267,6 +267,11 @@ class PursuitEnv(ParallelEnv):
         self.agents = [a for a in acting if not (terms[a] or truncs[a])]
         return obs, rewards, terms, truncs, infos
 
+    def obstacles(self) -> list[dict]:
+        """The current episode's obstacles, as dicts (`game/obstacles.py`); none under the
+        grid rules."""
+        return self.core.obstacles(0)
+
     def state(self) -> np.ndarray:
         """Global state: every agent's true position / arena size, pursuers first."""
         s = self.core.state
