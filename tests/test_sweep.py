@@ -467,3 +467,43 @@ def test_the_full_protocol_script_names_presets_that_exist_and_parses():
         assert grid.expand([name], "walled-paper")
     # the second grid adopts the first one's rows: the same folder name
     assert '--rows-from "$OUT/fig9-$SETTING"' in text and '--out "$OUT/fig9-$SETTING"' in text
+
+
+def test_a_chunk_another_live_process_trains_is_skipped_and_a_stale_lock_taken_over(
+    tiny, tmp_path, capsys
+):
+    import os
+    import socket
+    import subprocess
+
+    lock = tmp_path / "locks" / "c.lock"
+    assert sweep.take_chunk_lock(lock) is None
+    assert lock.read_text() == f"{socket.gethostname()} {os.getpid()}\n"
+    assert sweep.take_chunk_lock(lock) is None  # this process's own lock
+    other = subprocess.Popen(["sleep", "60"])
+    try:
+        lock.write_text(f"{socket.gethostname()} {other.pid}\n")
+        assert sweep.take_chunk_lock(lock) == other.pid
+        # a sweep leaves that chunk to its owner and trains the others
+        out = tmp_path / "out"
+        chunks = grid.chunks(grid.expand([tiny], "walled"), [0])
+        assert len(chunks) == 2
+        held = out / "checkpoints" / f"{chunks[0].chunk_id}.lock"
+        held.parent.mkdir(parents=True)
+        held.write_text(f"{socket.gethostname()} {other.pid}\n")
+        summary = sweep.run_sweep([tiny], out, setting="walled", progress=False)
+        assert summary["new_rows"] == len(chunks[1].members)
+        assert (
+            f"chunk {chunks[0].chunk_id} is being trained by process {other.pid}"
+            in capsys.readouterr().err
+        )
+        assert held.exists() and not (out / "checkpoints" / f"{chunks[1].chunk_id}.lock").exists()
+    finally:
+        other.kill()
+        other.wait()
+    # its process gone, the lock is stale: taken over, and the chunk trained
+    assert sweep.take_chunk_lock(held) is None
+    held.unlink()
+    assert sweep.run_sweep([tiny], out, setting="walled", progress=False)["new_rows"] == len(
+        chunks[0].members
+    )

@@ -336,6 +336,42 @@ def adopt_rows(
     return written
 
 
+def take_chunk_lock(lock: Path) -> int | None:
+    """Claim a chunk for this process: None when taken (the lock file now names this
+    process), or the pid of another live process on this machine that holds it. A lock
+    left by a process that is gone, or by another machine's (the host is in the file;
+    a shared folder is split with --shard instead), is taken over."""
+    lock.parent.mkdir(parents=True, exist_ok=True)
+    me = f"{socket.gethostname()} {os.getpid()}\n"
+    for _ in range(2):
+        try:
+            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+        except FileExistsError:
+            try:
+                host, pid = lock.read_text().split()
+                pid = int(pid)
+            except (OSError, ValueError):
+                host, pid = "", -1
+            if host == socket.gethostname() and pid != os.getpid() and _alive(pid):
+                return pid
+            lock.unlink(missing_ok=True)  # stale: its process is gone
+            continue
+        with os.fdopen(fd, "w") as f:
+            f.write(me)
+        return None
+    return -1  # another process took it between our two tries
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
 def check_grid(out: Path, grid: dict) -> dict:
     """The grid.json to write: refuses a folder that holds a different grid."""
     path = out / "grid.json"
@@ -459,14 +495,26 @@ def run_sweep(
     if backend == "local":
         for i, ch in enumerate(work):
             bar.set_description(f"sweep chunk {i + 1}/{len(work)} ({len(ch.members)} runs)")
-            env_steps += train_chunk(
-                ch,
-                done,
-                on_row,
-                bar.update,
-                out / "checkpoints" / f"{ch.chunk_id}.pt",
-                checkpoint_minutes,
-            )
+            lock = out / "checkpoints" / f"{ch.chunk_id}.lock"
+            owner = take_chunk_lock(lock)
+            if owner is not None:
+                print(
+                    f"chunk {ch.chunk_id} is being trained by process {owner} on this machine: "
+                    "skipping it (its rows will land when that process ends the chunk)",
+                    file=sys.stderr,
+                )
+                continue
+            try:
+                env_steps += train_chunk(
+                    ch,
+                    done,
+                    on_row,
+                    bar.update,
+                    out / "checkpoints" / f"{ch.chunk_id}.pt",
+                    checkpoint_minutes,
+                )
+            finally:
+                lock.unlink(missing_ok=True)
     elif work:
         remote = ray.remote(num_cpus=1)(_ray_chunk)
         tasks = {remote.remote(ch, done): ch for ch in work}
