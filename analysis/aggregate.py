@@ -91,41 +91,17 @@ class Point:
 
 
 # -- loading --------------------------------------------------------------------------
-def _read_source(source: Path) -> list[dict]:
-    source = Path(source)
-    if source.is_dir():
-        if (source / "rows").is_dir():
-            from crs_mujoco.files import read_json
-
-            return [read_json(p) for p in sorted((source / "rows").glob("*.json"))]
-        if (source / "rows.jsonl.gz").is_file():
-            source = source / "rows.jsonl.gz"
-        else:
-            raise ValueError(f"{source} is neither a sweep folder (rows/) nor holds rows.jsonl.gz")
-    if not source.is_file():
-        raise ValueError(f"no such sweep folder or row file: {source}")
-    opener = gzip.open if source.suffix == ".gz" else open
-    with opener(source, "rt") as f:
-        rows = []
-        for number, line in enumerate(f, 1):
-            if line.strip():
-                try:
-                    rows.append(json.loads(line))
-                except json.JSONDecodeError as err:
-                    raise ValueError(f"{source}: line {number} is not valid JSON ({err})") from None
-        return rows
-
-
 def load_rows(sources: Iterable[Path]) -> list[dict]:
     """Rows of every source; a (cell, seed) found twice is kept once (the first), in the
     experiments of both (two sweeps whose grids share a configuration, e.g. the baselines'
     CRS-DQN cell and the delay grid's tau = 5). Settings are read under today's names
     (`literal` is `exit-paper`, `walled` is `walled-halfplane`)."""
     from crs_mujoco.experiments.grid import setting_name
+    from crs_mujoco.files import read_rows
 
     seen: dict[tuple[str, int], dict] = {}
     for src in sources:
-        for row in _read_source(src):
+        for row in read_rows(src):
             # settings named by an earlier version are read under today's names
             row["setting"] = setting_name(row["setting"])
             for point in row["axes"].values():
@@ -319,9 +295,7 @@ def table_markdown(rows: Sequence[dict]) -> str:
             "|---:|---:|---:|---:|---:|---:|---:|" + "---:|" * len(xp),
         ]
         for r in items:
-            cells = "".join(
-                f" | {r[f]:.3f}" if r[f] != "" else " | -" for f in xp
-            )
+            cells = "".join(f" | {r[f]:.3f}" if r[f] != "" else " | -" for f in xp)
             lines.append(
                 f"| {r['scenario']} | {r['n_pursuers']}/{r['n_evaders']} | {r['x']} | {r['seeds']} "
                 f"| {r['success_rate']:.3f} [{r['success_lo']:.3f}, {r['success_hi']:.3f}] "
@@ -439,7 +413,8 @@ def analyze(
     from analysis import blocks
 
     atomic_write(
-        out / "training.md", lambda f: f.write(blocks.markdown(blocks.training_blocks(pts)).encode())
+        out / "training.md",
+        lambda f: f.write(blocks.markdown(blocks.training_blocks(pts)).encode()),
     )
     atomic_write(
         out / "verdicts.md", lambda f: f.write(verdicts_mod.markdown(verdicts, meta).encode())

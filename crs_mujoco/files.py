@@ -78,6 +78,40 @@ def read_json(path: Path) -> Any:
         raise ValueError(f"{path} is not valid JSON ({err})") from None
 
 
+def read_rows(source: Path) -> list[dict]:
+    """The result rows of `source`: a sweep folder (its `rows/*.json`), a folder holding a
+    consolidated `rows.jsonl.gz`, or such a file (gzip or plain, one JSON row a line). A
+    ValueError names the path and what is wrong."""
+    import gzip
+
+    source = Path(source)
+    if source.is_dir():
+        if (source / "rows").is_dir():
+            return [read_json(p) for p in sorted((source / "rows").glob("*.json"))]
+        if not (source / "rows.jsonl.gz").is_file():
+            raise ValueError(
+                f"{source} is neither a sweep folder nor holds rows.jsonl.gz: a folder without rows/"
+            )
+        source = source / "rows.jsonl.gz"
+    if not source.is_file():
+        raise ValueError(f"no such sweep folder or row file: {source} (no such file or folder)")
+    opener = gzip.open if source.suffix == ".gz" else open
+    rows = []
+    try:
+        with opener(source, "rt") as f:
+            for number, line in enumerate(f, 1):
+                if line.strip():
+                    try:
+                        rows.append(json.loads(line))
+                    except json.JSONDecodeError as err:
+                        raise ValueError(
+                            f"{source}: line {number} is not valid JSON ({err})"
+                        ) from None
+    except (OSError, EOFError, UnicodeDecodeError) as err:
+        raise ValueError(f"{source}: not a gzip file of JSON rows ({err})") from None
+    return rows
+
+
 def _blocker(path: Path) -> tuple[Path, str] | None:
     """Why a folder cannot be created at `path` (or used, when it exists): (the path that
     blocks it, as the caller wrote it, and why), or None."""

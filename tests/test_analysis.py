@@ -448,3 +448,14 @@ def test_a_grid_still_running_is_analysed_on_the_cells_it_has(tmp_path):
     assert panel["team"] == "1P vs 3P against 1E"
     assert panel["slope_small"] == pytest.approx(-0.6 / 9, abs=1e-9)  # over tau 1-3 only
     assert panel["slope_large"] == pytest.approx(-0.1, abs=1e-9)
+
+
+def test_a_damaged_row_file_is_a_clear_error(tmp_path):
+    bad = tmp_path / "rows.jsonl.gz"
+    bad.write_text("not gzip")
+    with pytest.raises(SystemExit, match=r"rows.jsonl.gz: not a gzip file of JSON rows"):
+        aggregate.main([str(bad), "--out", str(tmp_path / "o")])
+    plain = tmp_path / "rows.jsonl"
+    plain.write_text('{"a": 1}\n{oops\n')
+    with pytest.raises(SystemExit, match=r"rows.jsonl: line 2 is not valid JSON"):
+        aggregate.main([str(plain), "--out", str(tmp_path / "o")])

@@ -16,7 +16,6 @@ its chunk (docs/batching.md), so both backends give the same rows.
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 import os
 import socket
@@ -34,7 +33,7 @@ from crs_mujoco.experiments.grid import (
     expand,
     parse_settings,
 )
-from crs_mujoco.files import provenance, read_json, write_json
+from crs_mujoco.files import provenance, read_json, read_rows, write_json
 
 BACKENDS = ("local", "ray")
 ROW_FORMAT = 1
@@ -116,10 +115,6 @@ RESULT_KEYS = (
 def result_part(row: dict) -> dict:
     """The result fields of a row (`crossplay` is empty in rows of earlier versions)."""
     return {k: row.get(k, {} if k == "crossplay" else None) for k in RESULT_KEYS}
-
-
-def read_rows(out: Path) -> list[dict]:
-    return [read_json(p) for p in sorted((Path(out) / "rows").glob("*.json"))]
 
 
 ROW_KEYS = ("format", "cell_id", "seed", "test")
@@ -296,8 +291,6 @@ def adopt_rows(
     and missing there, so that a sweep continues where those rows end, on any machine,
     and a run another sweep made is not made again. A row keeps its results; its
     experiments and axes become this grid's. Returns the rows written."""
-    import gzip
-
     by_id = {c.cell_id: c for c in cells}
     wanted = set(seeds)
     written = 0
@@ -306,22 +299,12 @@ def adopt_rows(
         source = Path(source)
         if source.is_dir() and source.resolve() == rows_dir.parent.resolve():
             continue  # this sweep's own folder
-        if source.is_dir():
-            if not (source / "rows").is_dir():
-                raise ValueError(
-                    f"--rows-from {source}: a folder without rows/ (not a sweep folder)"
-                )
-            rows = [read_json(p) for p in sorted((source / "rows").glob("*.json"))]
-        elif not source.is_file():
-            raise ValueError(f"--rows-from {source}: no such file or sweep folder")
-        else:
-            try:
-                with gzip.open(source, "rt") as f:
-                    rows = [json.loads(line) for line in f if line.strip()]
-            except (OSError, ValueError, EOFError) as err:
-                raise ValueError(
-                    f"--rows-from {source}: not a gzip file of JSON rows ({err})"
-                ) from None
+        if source.is_dir() and not (source / "rows").is_dir():
+            raise ValueError(f"--rows-from {source}: a folder without rows/ (not a sweep folder)")
+        try:
+            rows = read_rows(source)
+        except ValueError as err:
+            raise ValueError(f"--rows-from: {err}") from None
         for row in rows:
             if not isinstance(row, dict) or not all(k in row for k in ROW_KEYS):
                 raise ValueError(f"--rows-from {source}: holds something that is not a result row")
