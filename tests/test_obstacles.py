@@ -3,6 +3,7 @@ at its edges and against dense sampling of random segments."""
 
 import numpy as np
 import pytest
+from random_maps import random_map
 
 from crs_mujoco.game.obstacles import check_obstacle, point_clearance, segments_blocked
 
@@ -86,15 +87,7 @@ def test_random_maps_agree_with_dense_sampling():
     rng = np.random.default_rng(3)
     checked = blocked = 0
     for _ in range(40):
-        obstacles = []
-        for _ in range(rng.integers(1, 6)):
-            c = rng.uniform(10, 90, 2).tolist()
-            if rng.random() < 0.5:
-                obstacles.append(
-                    {"shape": "box", "center": c, "half_size": rng.uniform(1, 8, 2).tolist()}
-                )
-            else:
-                obstacles.append({"shape": "disc", "center": c, "radius": float(rng.uniform(1, 8))})
+        obstacles = random_map(rng, most=5)
         a = rng.uniform(0, 100, (50, 2))
         b = rng.uniform(0, 100, (50, 2))
         got = segments_blocked(a, b, obstacles)
@@ -267,7 +260,9 @@ def test_the_envs_report_their_obstacles_none_under_the_grid_rules():
     batch = BatchedPursuit([EnvConfig(), EnvConfig(boundary="wall")], 2)
     assert batch.obstacles(0) == [] and batch.obstacles(1) == []
     for bad in (2, -1, 1.5, "0"):
-        with pytest.raises(ValueError, match=r"env_index=.* is invalid: expected an integer in 0..1"):
+        with pytest.raises(
+            ValueError, match=r"env_index=.* is invalid: expected an integer in 0..1"
+        ):
             batch.obstacles(bad)
     env = PursuitEnv(EnvConfig())
     env.reset(seed=0)

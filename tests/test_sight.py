@@ -4,6 +4,7 @@
 import mujoco
 import numpy as np
 import pytest
+from random_maps import random_map
 
 from crs_mujoco.game.obstacles import segments_blocked
 from crs_mujoco.sim.sight import SIGHT_MARGIN, rays_blocked, sight_model
@@ -19,24 +20,11 @@ def cast(obstacles, a, b):
     return rays_blocked(model, data, np.asarray(a, float), np.asarray(b, float))
 
 
-def random_map(rng):
-    obstacles = []
-    for _ in range(rng.integers(1, 7)):
-        c = rng.uniform(10, 90, 2).tolist()
-        if rng.random() < 0.5:
-            obstacles.append(
-                {"shape": "box", "center": c, "half_size": rng.uniform(1, 8, 2).tolist()}
-            )
-        else:
-            obstacles.append({"shape": "disc", "center": c, "radius": float(rng.uniform(1, 8))})
-    return obstacles
-
-
 def test_ray_casts_agree_with_the_geometry_on_random_maps():
     rng = np.random.default_rng(11)
     agree = total = blocked = 0
     for _ in range(30):
-        obstacles = random_map(rng)
+        obstacles = random_map(rng, most=6)
         a = rng.uniform(0, 100, (3, 2))
         b = rng.uniform(0, 100, (20, 2))
         got = cast(obstacles, a, b)
