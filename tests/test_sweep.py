@@ -411,46 +411,25 @@ def test_a_sweep_adopts_committed_rows_and_trains_only_what_they_lack(tiny, tmp_
         [tiny], third, seeds=2, setting="walled", progress=False, rows_from=[again]
     )
     assert summary["new_rows"] == 0 and rows_of(third) == got
-    with pytest.raises(SystemExit, match="without rows/"):
-        cli_main(
-            [
-                "sweep",
-                tiny,
-                "--setting",
-                "walled",
-                "--rows-from",
-                str(tmp_path),
-                "--out",
-                str(again),
-            ]
-        )
-    with pytest.raises(SystemExit, match="no such file"):
-        cli_main(
-            [
-                "sweep",
-                tiny,
-                "--setting",
-                "walled",
-                "--rows-from",
-                str(tmp_path / "nope.gz"),
-                "--out",
-                str(again),
-            ]
-        )
     (tmp_path / "bad.jsonl.gz").write_text("not gzip")
-    with pytest.raises(SystemExit, match="not a gzip file of JSON rows"):
-        cli_main(
-            [
-                "sweep",
-                tiny,
-                "--setting",
-                "walled",
-                "--rows-from",
-                str(tmp_path / "bad.jsonl.gz"),
-                "--out",
-                str(again),
-            ]
-        )
+    for source, match in (
+        (tmp_path, "without rows/"),
+        (tmp_path / "nope.gz", "no such file"),
+        (tmp_path / "bad.jsonl.gz", "not a gzip file of JSON rows"),
+    ):
+        with pytest.raises(SystemExit, match=match):
+            cli_main(
+                [
+                    "sweep",
+                    tiny,
+                    "--setting",
+                    "walled",
+                    "--rows-from",
+                    str(source),
+                    "--out",
+                    str(again),
+                ]
+            )
 
 
 def test_the_full_protocol_script_names_presets_that_exist_and_parses():
