@@ -209,16 +209,21 @@ def combine(verdicts: Sequence[str]) -> str:
     return INCONCLUSIVE
 
 
-def _curves(pts, experiment: str, metric: str = "success"):
-    """{(setting, scenario, team): (x sorted, est (n,), reps (B, n))} for an experiment;
-    metric 'success', or 'neg_steps' (minus the mean steps: fewer steps is better)."""
+def _panels(pts, experiment: str) -> list[tuple[tuple, list]]:
+    """The experiment's points by panel (setting, scenario, team), panels sorted, each
+    panel's points sorted by x."""
     groups: dict[tuple, list] = {}
     for p in pts:
         if p.experiment == experiment:
             groups.setdefault((p.setting, p.scenario, p.team), []).append(p)
+    return [(key, sorted(items, key=lambda p: p.x)) for key, items in sorted(groups.items())]
+
+
+def _curves(pts, experiment: str, metric: str = "success"):
+    """{(setting, scenario, team): (x sorted, est (n,), reps (B, n))} for an experiment;
+    metric 'success', or 'neg_steps' (minus the mean steps: fewer steps is better)."""
     out = {}
-    for key, items in sorted(groups.items()):
-        items.sort(key=lambda p: p.x)
+    for key, items in _panels(pts, experiment):
         x = [p.x for p in items]
         if metric == "success":
             est = np.array([p.success for p in items])
@@ -233,13 +238,8 @@ def _curves(pts, experiment: str, metric: str = "success"):
 def _seed_curves(pts, experiment: str, metric: str = "success") -> dict:
     """{(setting, scenario, team): (x sorted, {seed: (n,) values of that seed's runs})},
     for the seeds every point of the panel has."""
-    groups: dict[tuple, list] = {}
-    for p in pts:
-        if p.experiment == experiment:
-            groups.setdefault((p.setting, p.scenario, p.team), []).append(p)
     out = {}
-    for key, items in sorted(groups.items()):
-        items.sort(key=lambda p: p.x)
+    for key, items in _panels(pts, experiment):
         seeds = set.intersection(*(set(p.seeds) for p in items))
         per_seed = {}
         for seed in sorted(seeds):
