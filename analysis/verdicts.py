@@ -129,8 +129,11 @@ def monotone_decrease(x: Sequence[float], est: np.ndarray, reps: np.ndarray) -> 
 
 
 def _at(curve: tuple, xs: Sequence) -> tuple:
-    """A curve (x, est (n,), reps (B, n)) at the x values `xs` only."""
+    """A curve (x, est (n,), reps (B, n)) at the x values `xs` only (itself when it has
+    exactly those: a copy would sum its replicates in another order)."""
     x, est, reps = curve
+    if list(x) == list(xs):
+        return curve
     idx = [list(x).index(v) for v in xs]
     return list(xs), np.asarray(est)[idx], np.asarray(reps)[:, idx]
 
