@@ -20,7 +20,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from analysis.reward_curves import BLOCKS
+from analysis.reward_curves import BLOCKS, blocks
 
 PAIRINGS = ("learned-vs-rule", "rule-vs-learned", "learned-vs-random", "random-vs-learned")
 """Cross-play pairings, pursuers first (`learn.crossplay`)."""
@@ -36,9 +36,7 @@ def block_success(row: dict) -> np.ndarray | None:
     lengths = row.get("train", {}).get("length")
     if not lengths or not _walled(row) or len(lengths) < BLOCKS:
         return None
-    y = np.asarray(lengths) < int(row["run"]["env"]["max_steps"])
-    size = len(y) // BLOCKS
-    return y[: size * BLOCKS].reshape(BLOCKS, size).mean(1)
+    return blocks(np.asarray(lengths) < int(row["run"]["env"]["max_steps"]))
 
 
 def training_blocks(pts, experiments: Sequence[str] | None = None) -> list[dict]:
@@ -51,14 +49,14 @@ def training_blocks(pts, experiments: Sequence[str] | None = None) -> list[dict]
     out = []
     for (experiment, setting, scenario, team), items in sorted(groups.items()):
         rows = [r for p in items for r in p.rows]
-        blocks = [b for b in (block_success(r) for r in rows) if b is not None]
+        per_run = [b for b in (block_success(r) for r in rows) if b is not None]
         line = {
             "experiment": experiment,
             "setting": setting,
             "scenario": scenario,
             "team": f"{team[0]}P/{team[1]}E",
             "runs": len(rows),
-            "blocks": None if len(blocks) < len(rows) else np.mean(blocks, 0).round(3).tolist(),
+            "blocks": None if len(per_run) < len(rows) else np.mean(per_run, 0).round(3).tolist(),
             "test": round(float(np.mean([r["test"]["success_rate"] for r in rows])), 3),
         }
         for key in PAIRINGS:

@@ -90,7 +90,7 @@ def _sign(ci: list[float] | None) -> int:
 
 
 def _stat(values: list[float]) -> dict:
-    return {"mean": float(np.mean(values)), "ci95": t_interval(values), "per_seed": values}
+    return {"mean": float(np.mean(values)), "ci95": t_interval(values)}
 
 
 def rise(rows: Sequence[dict]) -> dict:
@@ -111,7 +111,6 @@ def rise(rows: Sequence[dict]) -> dict:
         "evader_change_ci95": e["ci95"],
         "seeds": len(rows),
         "verdict": verdict,
-        "pursuer_sign": sp,
     }
 
 
@@ -159,9 +158,7 @@ def reward_verdicts(pts) -> dict:
         key=lambda p: (p.setting, p.scenario, p.n_evaders, p.n_pursuers),
     )
     if teams:
-        out["rewards_rise"] = _claim(
-            "rewards_rise", [_strip(_panel(p, **rise(p.rows))) for p in teams]
-        )
+        out["rewards_rise"] = _claim("rewards_rise", [_panel(p, **rise(p.rows)) for p in teams])
         out["rewards_settle"] = _claim(
             "rewards_settle", [_panel(p, **settle(p.rows, p.n_evaders)) for p in teams]
         )
@@ -177,7 +174,7 @@ def reward_verdicts(pts) -> dict:
                 continue  # e.g. the R0 = 100 cell a delay sweep holds: no threshold to find
             converged = []
             for p in items:
-                ok = rise(p.rows)["pursuer_sign"] == 1
+                ok = _sign(rise(p.rows)["pursuer_change_ci95"]) == 1
                 ok = ok and settle(p.rows, p.n_evaders)["verdict"] == SUPPORTED
                 converged.append(bool(ok))
             values = [p.x for p in items]
@@ -208,8 +205,3 @@ def reward_verdicts(pts) -> dict:
         if panels:
             out["r0_threshold"] = _claim("r0_threshold", panels)
     return out
-
-
-def _strip(panel: dict) -> dict:
-    panel.pop("pursuer_sign", None)
-    return panel
