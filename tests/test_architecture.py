@@ -6,7 +6,7 @@ arrow between two modules). The layers, bottom first:
 | layer                     | may import (besides itself)                                  |
 |---------------------------|--------------------------------------------------------------|
 | `files`, `resources`      | nothing of the package                                       |
-| `game`                    | nothing                                                      |
+| `game`                    | `resources` (the obstacle maps' names)                       |
 | `sim`                     | `game`, `resources`; `sim.pettingzoo` also `record` (its `render()` draws with the videos' renderer) |
 | `record`                  | `game`, `sim`, `files`, `resources`                          |
 | `learn`                   | `game`, `sim`                                                |
@@ -26,7 +26,7 @@ MAX_LINES = 600
 ALLOWED = {
     "files": set(),
     "resources": set(),
-    "game": set(),
+    "game": {"resources"},
     "sim": {"game", "resources"},
     "record": {"game", "sim", "files", "resources"},
     "learn": {"game", "sim"},

@@ -108,6 +108,10 @@ def test_tau_must_be_integer_ge_0(tau):
 @pytest.mark.parametrize("name", ["n_pursuers", "n_evaders", "max_steps", "physics_substeps"])
 @pytest.mark.parametrize("value", [0, -1, 1.0, 2.5, True, "2", None])
 def test_counts_must_be_integers_ge_1(name, value):
+    if name == "physics_substeps" and value is None:  # None: the mode's default
+        assert EnvConfig(physics_substeps=None).physics_substeps == 1
+        assert EnvConfig(physics_substeps=None, dynamics="physical").physics_substeps == 20
+        return
     with pytest.raises(ValueError, match=rf"{name}=" + re_value(value)):
         EnvConfig(**{name: value})
 
@@ -140,8 +144,8 @@ def test_scenario_invalid(scenario):
         ("pursuer_mask", ["paper", "halfplane", "none"]),
         ("evader_mask", ["paper", "halfplane", "none"]),
         ("boundary", ["exit", "wall"]),
-        ("dynamics", ["grid"]),
-        ("observation", ["paper", "paper+regime"]),
+        ("dynamics", ["grid", "physical"]),
+        ("observation", ["paper", "paper+regime"]),  # 'paper+velocity': tests/test_physical.py
     ],
 )
 def test_named_modes(name, good):

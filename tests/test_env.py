@@ -29,6 +29,18 @@ CONFIGS = {
     "wall-halfplane": EnvConfig(boundary="wall", pursuer_mask="halfplane", evader_mask="halfplane"),
     "3v2": EnvConfig(n_pursuers=3, n_evaders=2),
 }
+PHYSICAL = {
+    "physical-pillars": EnvConfig(dynamics="physical", obstacles="pillars", scenario=2),
+    "physical-random-3v2": EnvConfig(
+        dynamics="physical",
+        boundary="wall",
+        obstacles="random:6",
+        n_pursuers=3,
+        n_evaders=2,
+        observation="paper+velocity",
+    ),
+}
+"""Physical-mode configs for the conformance tests (docs/rules.md: Physical mode)."""
 TERMS = {"reward/shaping", "reward/boundary", "reward/capture"}
 SENSOR_KEYS = ("sensor_regime", "sensor_position", "sensor_age")
 HOVER_ONLY_P = [0] * 8 + [1]
@@ -62,9 +74,9 @@ def nan_equal_seed_test(monkeypatch):
 # -- conformance ----------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("name", list(CONFIGS))
+@pytest.mark.parametrize("name", list(CONFIGS) + list(PHYSICAL))
 def test_pettingzoo_parallel_api(name):
-    cfg = CONFIGS[name]
+    cfg = {**CONFIGS, **PHYSICAL}[name]
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         parallel_api_test(PursuitEnv(cfg), num_cycles=500)
@@ -81,9 +93,9 @@ def test_nan_aware_equivalence_is_needed_and_still_tells_values_apart():
     assert not nan_aware_equivalence(a, c) and not nan_aware_equivalence(a, d)
 
 
-@pytest.mark.parametrize("name", list(CONFIGS))
+@pytest.mark.parametrize("name", list(CONFIGS) + list(PHYSICAL))
 def test_pettingzoo_parallel_seed(name, nan_equal_seed_test):
-    cfg = CONFIGS[name]
+    cfg = {**CONFIGS, **PHYSICAL}[name]
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         parallel_seed_test(lambda: PursuitEnv(cfg), num_cycles=300)

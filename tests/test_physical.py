@@ -4,17 +4,21 @@ import numpy as np
 import pytest
 
 from crs_mujoco.game.config import EnvConfig
-from crs_mujoco.sim.physical import PhysicalArenas, PhysicalParams
+from crs_mujoco.sim.physical import PhysicalArenas
 
-WALLED = EnvConfig(boundary="wall")
+WALLED = EnvConfig(boundary="wall", dynamics="physical")
+
+
+def walled(**knobs) -> EnvConfig:
+    return EnvConfig(boundary="wall", dynamics="physical", **knobs)
+
+
 START = np.array([[20.0, 20.0], [40.0, 40.0], [60.0, 60.0]])  # 2 pursuers, 1 evader
 
 
 def held(force: float, steps: int, move=(2, 0)) -> np.ndarray:
     """Per-step x displacement of pursuer 0 holding `move` from rest."""
-    arenas = PhysicalArenas(
-        WALLED, 1, PhysicalParams(pursuer_max_force=force, evader_max_force=force)
-    )
+    arenas = PhysicalArenas(walled(pursuer_max_force=force, evader_max_force=force), 1)
     arenas.set_positions(START[None])
     moves = np.zeros((1, 3, 2), dtype=np.int64)
     moves[0, 0] = move
@@ -41,7 +45,7 @@ def test_the_stiff_limit_follows_the_grid_trajectory():
     (1/20 of a step), so after each step it is within 2 x 1/20 of a cell of where the grid
     rules put it, over a random sequence of moves with no contact."""
     rng = np.random.default_rng(4)
-    arenas = PhysicalArenas(WALLED, 1, PhysicalParams(pursuer_max_force=1e4, evader_max_force=1e4))
+    arenas = PhysicalArenas(walled(pursuer_max_force=1e4, evader_max_force=1e4), 1)
     arenas.set_positions(START[None])
     grid = START.copy()
     worst = 0.0
@@ -71,7 +75,7 @@ def test_walls_stop_bodies_and_flag_the_steps_with_contact():
 
 def test_capture_distance_is_the_closest_over_the_substeps_and_paths_cross():
     arenas = PhysicalArenas(
-        WALLED, 1, PhysicalParams(pursuer_max_force=1e4, evader_max_force=1e4, agent_contacts=False)
+        walled(pursuer_max_force=1e4, evader_max_force=1e4, agent_contacts=False), 1
     )
     # pursuer 0 and the evader swap places head on: their paths cross mid-step
     arenas.set_positions(np.array([[[50.0, 50.0], [10.0, 10.0], [52.0, 50.0]]]))
@@ -100,14 +104,43 @@ def test_same_moves_give_the_same_trajectory_and_a_batch_equals_its_envs_alone()
 @pytest.mark.parametrize(
     "kwargs, match",
     [
-        ({"substeps": 0}, "substeps=0 is invalid"),
+        ({"physics_substeps": 0}, "physics_substeps=0 is invalid"),
+        # 2 m a substep at the longest move: more than the 0.4 m radius
+        (
+            {"physics_substeps": 5},
+            r"physics_substeps=5 is invalid: too few for body_radius=0.4: "
+            r"the fastest body travels 0.4 m a substep.*use >= 6",
+        ),
         ({"pursuer_max_force": 0.0}, "pursuer_max_force=0.0 is invalid"),
         ({"evader_max_force": float("inf")}, "evader_max_force=inf is invalid"),
+        ({"body_radius": 0.51}, r"body_radius=0.51 is invalid: expected <= 0.5"),
+        (
+            {"capture_radius": 0.79},
+            r"capture_radius=0.79 is invalid: expected >= 2 \* body_radius = 0.8",
+        ),
+        ({"obstacles": "random:0"}, r"EnvConfig.obstacles='random:0' is invalid"),
+        ({"obstacles": "forest"}, r"'pillars', 'rooms'"),
+        ({"occlusion": "partial"}, r"occlusion='partial' is invalid"),
+        ({"agent_contacts": 1}, r"agent_contacts=1 is invalid: expected True or False"),
     ],
 )
 def test_bad_physical_knobs_name_the_field(kwargs, match):
     with pytest.raises(ValueError, match=match):
-        PhysicalParams(**kwargs)
+        walled(**kwargs)
+
+
+def test_physical_knobs_need_the_physical_mode_and_its_substeps_default():
+    assert walled().physics_substeps == 20 and EnvConfig().physics_substeps == 1
+    assert walled(capture_radius=0.5, agent_contacts=False).capture_radius == 0.5
+    for knobs in (
+        {"obstacles": "pillars"},
+        {"body_radius": 0.3},
+        {"agent_contacts": False},
+        {"observation": "paper+velocity"},
+    ):
+        name = next(iter(knobs))
+        with pytest.raises(ValueError, match=rf"EnvConfig.{name}=.* needs dynamics='physical'"):
+            EnvConfig(**knobs)
 
 
 def test_no_collision_sphere_sinks_into_a_wall_or_another_body_over_long_random_episodes():
@@ -117,10 +150,8 @@ def test_no_collision_sphere_sinks_into_a_wall_or_another_body_over_long_random_
     import mujoco
 
     rng = np.random.default_rng(2)
-    config = EnvConfig(boundary="wall", n_pursuers=3, n_evaders=2)
-    arenas = PhysicalArenas(
-        config, 3, PhysicalParams(pursuer_max_force=20.0, evader_max_force=20.0)
-    )
+    config = walled(n_pursuers=3, n_evaders=2, pursuer_max_force=20.0, evader_max_force=20.0)
+    arenas = PhysicalArenas(config, 3)
     starts = rng.uniform(5, 95, (3, 5, 2))
     arenas.set_positions(starts)
     sphere = arenas.radius - arenas.margin
@@ -128,7 +159,7 @@ def test_no_collision_sphere_sinks_into_a_wall_or_another_body_over_long_random_
     worst_wall = worst_pair = np.inf
     for _ in range(300):
         target = rng.integers(-2, 3, (3, 5, 2)) / arenas.period_s
-        for _ in range(arenas.params.substeps):
+        for _ in range(arenas.substeps):
             force = np.clip(arenas.kv * (target - arenas.qvel), -arenas.max_force, arenas.max_force)
             arenas.ctrl[...] = force / arenas.max_force
             mujoco.mj_step(arenas.model, arenas.data)
@@ -153,7 +184,7 @@ def test_sight_in_the_tiled_model_agrees_with_the_geometry_env_by_env():
     from crs_mujoco.game.obstacles import random_boxes, segments_blocked
 
     rng = np.random.default_rng(6)
-    config = EnvConfig(boundary="wall", n_pursuers=3, n_evaders=2)
+    config = walled(n_pursuers=3, n_evaders=2)
     per_env = [random_boxes(rng.random((6, 4)), (100, 100)) for _ in range(4)]
     arenas = PhysicalArenas(config, 4, obstacles=per_env)
     checked = blocked = 0

@@ -15,11 +15,26 @@ from dataclasses import dataclass
 from typing import Any
 
 from crs_mujoco.game.arena import Arena
+from crs_mujoco.game.moves import MAX_MOVE
 
 MASK_MODES = ("paper", "halfplane", "none")
 BOUNDARY_MODES = ("exit", "wall")
-DYNAMICS_MODES = ("grid",)
-OBSERVATION_MODES = ("paper", "paper+regime")
+DYNAMICS_MODES = ("grid", "physical")
+OBSERVATION_MODES = ("paper", "paper+regime", "paper+velocity")
+OCCLUSION_MODES = ("block", "none")
+SUBSTEPS_DEFAULT = {"grid": 1, "physical": 20}
+"""`physics_substeps` when it is not given, per `dynamics` (docs/rules.md: Physical mode)."""
+PHYSICAL_DEFAULTS = {
+    "obstacles": "none",
+    "occlusion": "block",
+    "occlude_evaders": False,
+    "body_radius": 0.4,
+    "capture_radius": 1.0,
+    "pursuer_max_force": 4.0,
+    "evader_max_force": 4.0,
+    "agent_contacts": True,
+}
+"""The knobs of the physical mode and their defaults; grid mode refuses other values."""
 INVALID_MOVES_MODES = ("execute", "hover", "error")
 SCENARIOS = (1, 2)
 
@@ -105,15 +120,37 @@ class EnvConfig:
     boundary: str = "exit"
     """'exit': an agent outside the arena leaves play (the paper); 'wall': it is stopped."""
     dynamics: str = "grid"
-    """'grid': each move is integrated by MuJoCo and the body is snapped onto the lattice."""
+    """'grid': each move is integrated by MuJoCo and the body is snapped onto the lattice;
+    'physical': bodies with mass, force-limited velocity control and contacts
+    (docs/rules.md: Physical mode)."""
     observation: str = "paper"
-    """Observation encoding: 'paper' (positions / arena size) or 'paper+regime' (plus regimes)."""
-    physics_substeps: int = 1
-    """MuJoCo steps per control step (each timestep/substeps seconds long)."""
+    """Observation encoding: 'paper' (positions / arena size), 'paper+regime' (plus a
+    pursuer's regimes) or 'paper+velocity' (plus the agent's own velocity; physical mode)."""
+    physics_substeps: int | None = None
+    """MuJoCo steps per control step (each timestep/substeps seconds long); None: the
+    mode's default (`SUBSTEPS_DEFAULT`: 1 in grid mode, 20 in physical mode)."""
     invalid_moves: str = "execute"
     """A move the agent's action mask forbids: 'execute' it (the paper's masks only guide
     the policy), replace it by 'hover', or raise an 'error' naming agent, env, move and
     the allowed moves."""
+    obstacles: str = "none"
+    """Physical mode: 'none', a map of `models/obstacles_<name>.xml` ('pillars', 'rooms'),
+    or 'random:N' (N boxes drawn per episode from its seed)."""
+    occlusion: str = "block"
+    """Physical mode: 'block' (an obstacle between a pursuer and an evader makes the link
+    missing) or 'none' (obstacles stop bodies, not sight)."""
+    occlude_evaders: bool = False
+    """Physical mode: evaders, too, see only the pursuers in line of sight."""
+    body_radius: float = 0.4
+    """Physical mode: radius of every agent's disc, metres (a cell is one metre)."""
+    capture_radius: float = 1.0
+    """Physical mode: an evader is captured when a pursuer's centre comes this close."""
+    pursuer_max_force: float = 4.0
+    """Physical mode: the pursuers' force limit per axis, newtons (bodies are 1 kg)."""
+    evader_max_force: float = 4.0
+    """Physical mode: the evaders' force limit per axis, newtons."""
+    agent_contacts: bool = True
+    """Physical mode: agents collide with each other (always with walls and obstacles)."""
 
     def __post_init__(self) -> None:
         size = self.arena_size
@@ -125,6 +162,10 @@ class EnvConfig:
         if min(size) < 2:
             _fail("arena_size", size, "both sides must be >= 2 so that the arena has inside cells")
         object.__setattr__(self, "arena_size", (int(size[0]), int(size[1])))
+        if self.dynamics not in DYNAMICS_MODES:
+            _fail("dynamics", self.dynamics, f"expected one of {DYNAMICS_MODES}")
+        if self.physics_substeps is None:
+            object.__setattr__(self, "physics_substeps", SUBSTEPS_DEFAULT[self.dynamics])
         for name in ("n_pursuers", "n_evaders", "max_steps", "physics_substeps"):
             value = getattr(self, name)
             if not _is_int(value) or value < 1:
@@ -150,11 +191,63 @@ class EnvConfig:
             ("dynamics", DYNAMICS_MODES),
             ("observation", OBSERVATION_MODES),
             ("invalid_moves", INVALID_MOVES_MODES),
+            ("occlusion", OCCLUSION_MODES),
         ):
             value = getattr(self, name)
             if value not in allowed:
                 _fail(name, value, f"expected one of {allowed}")
+        self._check_physical()
         self._check_start_positions_fit()
+
+    def _check_physical(self) -> None:
+        """The physical knobs (docs/rules.md: Physical mode); grid mode takes their defaults."""
+        from crs_mujoco.game.obstacles import map_names, parse_obstacles
+
+        if self.dynamics == "grid":
+            for name, default in PHYSICAL_DEFAULTS.items():
+                if getattr(self, name) != default:
+                    _fail(
+                        name,
+                        getattr(self, name),
+                        f"a physical-mode knob: it needs "
+                        f"dynamics='physical' (grid mode has {default!r})",
+                    )
+            if self.observation == "paper+velocity":
+                _fail("observation", self.observation, "'paper+velocity' needs dynamics='physical'")
+            return
+        parse_obstacles(self.obstacles, map_names(), field="EnvConfig.obstacles")
+        for name in ("occlude_evaders", "agent_contacts"):
+            if not isinstance(getattr(self, name), bool):
+                _fail(name, getattr(self, name), "expected True or False")
+        for name in ("body_radius", "capture_radius", "pursuer_max_force", "evader_max_force"):
+            value = getattr(self, name)
+            if not _is_real(value) or not math.isfinite(value) or value <= 0:
+                _fail(name, value, "expected a finite number > 0")
+            object.__setattr__(self, name, float(value))
+        if self.body_radius > 0.5:
+            _fail(
+                "body_radius",
+                self.body_radius,
+                "expected <= 0.5 m: agents start on "
+                "distinct cells one metre apart, and their discs must not overlap",
+            )
+        travel = MAX_MOVE / self.physics_substeps
+        if travel >= self.body_radius:
+            _fail(
+                "physics_substeps",
+                self.physics_substeps,
+                f"too few for body_radius="
+                f"{self.body_radius:g}: the fastest body travels {travel:g} m a substep, "
+                f"which must stay below its radius (use >= {math.floor(MAX_MOVE / self.body_radius) + 1})",
+            )
+        if self.agent_contacts and self.capture_radius < 2 * self.body_radius:
+            _fail(
+                "capture_radius",
+                self.capture_radius,
+                f"expected >= 2 * body_radius = "
+                f"{2 * self.body_radius:g} with agent_contacts: colliding bodies keep their "
+                "centres that far apart, so no capture could happen",
+            )
 
     def _check_start_positions_fit(self) -> None:
         """Refuse configurations whose start positions cannot be placed (docs/rules.md: Initial positions)."""
@@ -209,12 +302,19 @@ class EnvConfig:
         dim = 2 * (1 + self.n_evaders)
         if self.observation == "paper+regime":
             dim += 2 * self.n_evaders
+        if self.observation == "paper+velocity":
+            dim += 2
         return dim
 
     @property
     def evader_obs_dim(self) -> int:
         """Length of an evader's observation vector."""
-        return 2 * (1 + self.n_pursuers)
+        return 2 * (1 + self.n_pursuers) + 2 * (self.observation == "paper+velocity")
+
+    @property
+    def physical(self) -> bool:
+        """dynamics == 'physical'."""
+        return self.dynamics == "physical"
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON-ready dict of the fields."""

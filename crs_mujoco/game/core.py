@@ -16,6 +16,12 @@ Order of one step (docs/rules.md: One control step), for the agents in play at i
    cost the boundary penalty;
 5. capture of evaders in play sharing a cell with pursuers in play;
 6. termination (no evader or no pursuer in play) or truncation (t == max_steps).
+
+In the physical mode (docs/rules.md: Physical mode) the shell hands `transition` what
+MuJoCo measured over the step (`PhysicsStep`): positions are float64 metres, a wall
+stops a body by contact (the penalty is paid where an agent touched one), an evader is
+captured when a pursuer came within `capture_radius` at any substep, and the sensor
+reads the line of sight the shell's ray casts found (`State.sight`).
 """
 
 from __future__ import annotations
@@ -69,6 +75,13 @@ class State:
     """(B, NP) bool: left the arena this episode."""
     key: np.ndarray
     """(B, 2) uint32: the episode's stream key (`game.streams`), for rules that draw."""
+    pursuer_vel: np.ndarray | None = None
+    """Physical mode: (B, NP, 2) float64 velocities, cells per control step; None in grid mode."""
+    evader_vel: np.ndarray | None = None
+    """Physical mode: (B, NE, 2) float64."""
+    sight: np.ndarray | None = None
+    """(B, NP, NE) bool: pursuer i's line of sight to evader k is clear (physical mode with
+    obstacles and occlusion); None: nothing blocks."""
 
     @property
     def num_envs(self) -> int:
@@ -92,6 +105,22 @@ class Observation(NamedTuple):
     """Each pursuer's aim (nearest perceived evader)."""
     evader_aim: masks.Aim
     """Each evader's fled pursuer (nearest pursuer in play)."""
+
+
+class PhysicsStep(NamedTuple):
+    """What the physical shell measured over one control step (docs/rules.md: Physical mode)."""
+
+    closest: np.ndarray
+    """(B, NP, NE) float64: each pursuer-evader pair's smallest centre distance over the
+    step's substeps, metres."""
+    touched: np.ndarray
+    """(B, NP + NE) bool: the agent touched a wall during the step."""
+    pursuer_vel: np.ndarray
+    """(B, NP, 2) float64 velocities at the end of the step, cells per control step."""
+    evader_vel: np.ndarray
+    """(B, NE, 2) float64."""
+    sight: np.ndarray | None
+    """(B, NP, NE) bool line of sight at the new positions; None: nothing blocks."""
 
 
 class Transition(NamedTuple):
@@ -132,21 +161,27 @@ def initial_state(
     pursuer_pos: np.ndarray,
     evader_pos: np.ndarray,
     key: np.ndarray | None = None,
+    sight: np.ndarray | None = None,
 ) -> State:
-    """Episodes at t = 0 from start positions (B, NP, 2) and (B, NE, 2) int64 cells.
+    """Episodes at t = 0 from start positions (B, NP, 2) and (B, NE, 2) cells (int64;
+    float64 metres in the physical mode, where the bodies start at rest).
 
     key: (B, 2) uint32 stream keys of the episodes (`streams.episode_key`); zeros if None.
+    sight: (B, NP, NE) bool line of sight at the start positions (None: nothing blocks).
     """
     params = as_params(config)
     config = params.shape
     B = len(pursuer_pos)
+    dtype = np.float64 if config.physical else np.int64
+    pursuer_pos = np.asarray(pursuer_pos, dtype=dtype).copy()
+    evader_pos = np.asarray(evader_pos, dtype=dtype).copy()
     history = np.broadcast_to(
         evader_pos[:, None], (B, params.history_len, config.n_evaders, 2)
     ).copy()
     return State(
         t=np.zeros(B, dtype=np.int64),
-        pursuer_pos=np.asarray(pursuer_pos, dtype=np.int64).copy(),
-        evader_pos=np.asarray(evader_pos, dtype=np.int64).copy(),
+        pursuer_pos=pursuer_pos,
+        evader_pos=evader_pos,
         pursuer_in_play=np.ones((B, config.n_pursuers), dtype=bool),
         evader_in_play=np.ones((B, config.n_evaders), dtype=bool),
         history=history,
@@ -154,6 +189,9 @@ def initial_state(
         evader_exited=np.zeros((B, config.n_evaders), dtype=bool),
         pursuer_exited=np.zeros((B, config.n_pursuers), dtype=bool),
         key=np.zeros((B, 2), np.uint32) if key is None else np.asarray(key, np.uint32).copy(),
+        pursuer_vel=np.zeros_like(pursuer_pos) if config.physical else None,
+        evader_vel=np.zeros_like(evader_pos) if config.physical else None,
+        sight=None if sight is None else np.asarray(sight, dtype=bool).copy(),
     )
 
 
@@ -161,8 +199,16 @@ def reset_where(state: State, where: np.ndarray, fresh: State) -> State:
     """Replace the envs selected by `where` ((B,) bool) with `fresh` (a State of those envs)."""
     out = {}
     for name in State.__dataclass_fields__:
-        value = getattr(state, name).copy()
-        value[where] = getattr(fresh, name)
+        old, new = getattr(state, name), getattr(fresh, name)
+        if old is None and new is None:
+            out[name] = None
+            continue
+        value = (
+            np.ones_like(new, shape=(state.num_envs,) + new.shape[1:])
+            if old is None
+            else old.copy()
+        )
+        value[where] = new
         out[name] = value
     return State(**out)
 
@@ -175,11 +221,15 @@ def _perceive(
     evader_in_play: np.ndarray,
     history: np.ndarray,
     t: np.ndarray,
+    sight: np.ndarray | None = None,
 ) -> Perception:
-    """The batch's sensor model at time t, with the arena's line of sight and, for a
-    model that draws, step t's uniforms from each episode's stream."""
+    """The batch's sensor model at time t, with the line of sight (`sight`, from the
+    physical shell, else the arena's) and, for a model that draws, step t's uniforms
+    from each episode's stream."""
     model = sensor.model_for(params)
-    visible = params.arena.line_of_sight(pursuer_pos[:, :, None], evader_pos[:, None])
+    visible = sight
+    if visible is None:
+        visible = params.arena.line_of_sight(pursuer_pos[:, :, None], evader_pos[:, None])
     noise = None
     if model.draws:
         B, NP, NE = len(t), pursuer_pos.shape[1], evader_pos.shape[1]
@@ -203,17 +253,27 @@ def perceive_state(
         evader_in_play,
         state.history,
         state.t,
+        state.sight,
     )
 
 
-def _masks(aim: masks.Aim, role: str, modes: str | tuple[str, ...], reach: int) -> np.ndarray:
-    """Action masks when every env has mode `modes` (a str) or env b has `modes[b]`."""
+def _masks(
+    aim: masks.Aim, role: str, modes: str | tuple[str, ...], reach: int | None
+) -> np.ndarray:
+    """Action masks when every env has mode `modes` (a str) or env b has `modes[b]`;
+    `reach` None (float aims, the physical mode): computed directly, not looked up."""
+
+    def one(mode: str) -> np.ndarray:
+        if reach is None:
+            return masks.action_mask(aim, masks.table_of(role), mode)
+        return masks.action_mask_cached(aim, role, mode, reach)
+
     if isinstance(modes, str):
-        return masks.action_mask_cached(aim, role, modes, reach)
+        return one(modes)
     modes_arr = np.asarray(modes)
     out = None
     for mode in sorted(set(modes)):
-        m = masks.action_mask_cached(aim, role, mode, reach)
+        m = one(mode)
         out = m if out is None else np.where((modes_arr == mode)[:, None, None], m, out)
     return out
 
@@ -240,8 +300,12 @@ def observe(
                 np.where(gone, np.inf, perception.distance),
             )
     p_aim = masks.pursuer_aim(state.pursuer_pos, perception.position, perception.distance)
-    e_aim = masks.evader_aim(state.evader_pos, state.pursuer_pos, state.pursuer_in_play)
-    reach = max(config.arena_size) + 4  # |v| per axis never exceeds L + 2
+    pursuers_seen = state.pursuer_in_play  # (B, NP), or (B, NE, NP) when evaders are occluded
+    if config.occlude_evaders and state.sight is not None:
+        pursuers_seen = state.pursuer_in_play[:, None, :] & state.sight.transpose(0, 2, 1)
+    e_aim = masks.evader_aim(state.evader_pos, state.pursuer_pos, pursuers_seen)
+    # lattice aims: |v| per axis never exceeds L + 2, so a table of them is looked up
+    reach = None if config.physical else max(config.arena_size) + 4
     p_mask = _masks(p_aim, "pursuer", params.pursuer_mask, reach)
     e_mask = _masks(e_aim, "evader", params.evader_mask, reach)
     # An agent out of play may only hover (PettingZoo's final observation, docs/rules.md: One control step, step 6).
@@ -255,10 +319,15 @@ def observe(
             perception.regime,
             config.arena_size,
             config.observation,
+            state.pursuer_vel,
         ),
         pursuer_mask=p_mask,
         evader=evader_observation(
-            state.evader_pos, state.pursuer_pos, state.pursuer_in_play, config.arena_size
+            state.evader_pos,
+            state.pursuer_pos,
+            pursuers_seen,
+            config.arena_size,
+            state.evader_vel if config.observation == "paper+velocity" else None,
         ),
         evader_mask=e_mask,
         perception=perception,
@@ -304,16 +373,33 @@ def _boundary(wall, arena_size, moved, moved_to):
     )
 
 
+def _physical_boundary(wall, arena_size, moved, moved_to, touched):
+    """`_boundary` for bodies the physics moved: a wall stopped those that touched it;
+    without walls, a centre outside the open arena has left play. (pos, blocked, exited)."""
+    walled = moved & touched
+    exits = moved & ~inside(moved_to, arena_size)
+    if isinstance(wall, np.ndarray):
+        walled, exits = walled & wall[:, None], exits & ~wall[:, None]
+    elif wall:
+        exits = np.zeros_like(exits)
+    else:
+        walled = np.zeros_like(walled)
+    return moved_to, walled | exits, exits
+
+
 def transition(
     config: EnvConfig | Params,
     state: State,
     pursuer_moved_to: np.ndarray,
     evader_moved_to: np.ndarray,
+    physics: PhysicsStep | None = None,
 ) -> tuple[State, Transition, Perception]:
     """One control step, given where the moves took the bodies.
 
     pursuer_moved_to: (B, NP, 2) int64 cells, old position + move for pursuers in play
     (the old position for those out of play); evader_moved_to: (B, NE, 2) likewise.
+    In the physical mode they are float64 metres where the physics left the bodies, and
+    `physics` says what else it measured over the step.
     Returns the new state, what the step produced, and the sensor's view at the new
     time computed for the reward (pass it to `observe` to save recomputing it).
     """
@@ -327,12 +413,15 @@ def transition(
     moved = np.concatenate([p_moved, e_moved], 1)
 
     # 1 and 4 (where the step leaves a body): the exit rule removes, the wall stops.
-    pos, blocked, exited = _boundary(
-        params.wall,
-        config.arena_size,
-        moved,
-        np.concatenate([pursuer_moved_to, evader_moved_to], 1),
-    )
+    moved_to = np.concatenate([pursuer_moved_to, evader_moved_to], 1)
+    if physics is None:
+        pos, blocked, exited = _boundary(params.wall, config.arena_size, moved, moved_to)
+        sight = None
+    else:
+        pos, blocked, exited = _physical_boundary(
+            params.wall, config.arena_size, moved, moved_to, physics.touched
+        )
+        sight = physics.sight
     p_pos, e_pos = pos[:, :NP], pos[:, NP:]
 
     # 2. Time advances; the evaders' true positions enter the history.
@@ -342,7 +431,7 @@ def transition(
 
     # 3. Shaping from the new positions of everyone who moved (docs/rules.md: statuses changed in
     # this step remove nobody from this computation).
-    perception = _perceive(params, state.key, p_pos, e_pos, e_moved, history, t)
+    perception = _perceive(params, state.key, p_pos, e_pos, e_moved, history, t, sight)
     dp, any_seen = _mean_over(perception.distance, perception.regime != MISSING)
     true_d = sensor.distance(e_pos[:, :, None, :], p_pos[:, None, :, :])  # (B, NE, NP)
     de, any_mover = _mean_over(true_d, p_moved[:, None, :])
@@ -359,8 +448,13 @@ def transition(
     penalty = rewards.boundary_penalty(blocked, rc, rd)
     in_play = moved & ~exited
 
-    # 5. Capture: evaders in play on a cell (at distance 0) with pursuers in play.
-    same_cell = (true_d == 0).transpose(0, 2, 1) & in_play[:, :NP, None] & in_play[:, None, NP:]
+    # 5. Capture: evaders in play on a cell (at distance 0) with pursuers in play; in the
+    # physical mode, within capture_radius at some substep of the step.
+    if physics is None:
+        near = (true_d == 0).transpose(0, 2, 1)
+    else:
+        near = physics.closest <= config.capture_radius
+    same_cell = near & in_play[:, :NP, None] & in_play[:, None, NP:]
     p_capture, e_capture, captured = rewards.capture_terms(same_cell, Params.col(params.r0, 2))
     in_play[:, NP:] &= ~captured
     p_in_play, e_in_play = in_play[:, :NP], in_play[:, NP:]
@@ -400,6 +494,9 @@ def transition(
         evader_exited=state.evader_exited | exited[:, NP:],
         pursuer_exited=state.pursuer_exited | exited[:, :NP],
         key=state.key,
+        pursuer_vel=None if physics is None else physics.pursuer_vel,
+        evader_vel=None if physics is None else physics.evader_vel,
+        sight=sight,
     )
     left = moved & ~in_play
     out = Transition(

@@ -61,17 +61,27 @@ def pursuer_aim(own_pos: np.ndarray, perceived_pos: np.ndarray, perceived_dist: 
     return Aim(vector, has_aim, np.where(has_aim, target, -1))
 
 
+def table_of(role: str) -> np.ndarray:
+    """The move table of 'pursuer' or 'evader'."""
+    return PURSUER_MOVES if role == "pursuer" else EVADER_MOVES
+
+
 def evader_aim(own_pos: np.ndarray, pursuer_pos: np.ndarray, pursuer_in_play: np.ndarray) -> Aim:
     """Nearest pursuer in play, by true distance (ties: lowest index).
 
-    own_pos: (B, NE, 2) int64; pursuer_pos: (B, NP, 2) int64; pursuer_in_play: (B, NP) bool.
+    own_pos: (B, NE, 2) int64 (float64 in the physical mode); pursuer_pos: (B, NP, 2);
+    pursuer_in_play: (B, NP) bool, or (B, NE, NP) per evader (the pursuers it can see).
     """
     away = own_pos[:, :, None, :] - pursuer_pos[:, None, :, :]  # (B, NE, NP, 2)
     sq = away * away
     d2 = sq[..., 0] + sq[..., 1]
-    d2 = np.where(pursuer_in_play[:, None, :], d2, _FAR)
+    seen = pursuer_in_play if pursuer_in_play.ndim == 3 else pursuer_in_play[:, None, :]
+    d2 = np.where(seen, d2, _FAR)
     target = d2.argmin(axis=-1)
-    has_aim = any_last(pursuer_in_play)[:, None].repeat(own_pos.shape[1], axis=1)
+    if pursuer_in_play.ndim == 3:
+        has_aim = any_last(pursuer_in_play)
+    else:
+        has_aim = any_last(pursuer_in_play)[:, None].repeat(own_pos.shape[1], axis=1)
     vector = _pick(away, target) * has_aim[..., None]
     return Aim(vector, has_aim, np.where(has_aim, target, -1))
 
@@ -104,7 +114,7 @@ def action_mask(aim: Aim, table: np.ndarray, mode: str) -> np.ndarray:
 
 @functools.lru_cache(maxsize=32)
 def _mask_lookup(role: str, mode: str, reach: int) -> np.ndarray:
-    table = PURSUER_MOVES if role == "pursuer" else EVADER_MOVES
+    table = table_of(role)
     axis = np.arange(-reach, reach + 1)
     v = np.stack(np.meshgrid(axis, axis, indexing="ij"), -1).reshape(1, -1, 2)
     aim = Aim(v, np.ones(v.shape[:2], dtype=bool), np.zeros(v.shape[:2], dtype=np.int64))
@@ -132,5 +142,5 @@ def action_mask_cached(aim: Aim, role: str, mode: str, reach: int) -> np.ndarray
         or reach > LOOKUP_REACH_MAX
         or np.maximum.reduce(np.abs(v), axis=None, initial=0) > reach
     ):
-        return action_mask(aim, PURSUER_MOVES if role == "pursuer" else EVADER_MOVES, mode)
+        return action_mask(aim, table_of(role), mode)
     return _mask_lookup(role, mode, reach)[v[..., 0] + reach, v[..., 1] + reach]

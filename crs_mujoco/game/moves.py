@@ -17,6 +17,8 @@ EVADER_MOVES = np.concatenate(
 """(13, 2) int64, evaders' moves: the pursuers' nine, then the four diagonals."""
 HOVER = 8
 """Index of the hover move (0, 0) in both tables."""
+MAX_MOVE = float(np.sqrt((EVADER_MOVES**2).sum(-1)).max())
+"""Cells per control step of the longest move (2: the evaders' moves hold the pursuers')."""
 N_PURSUER_MOVES = len(PURSUER_MOVES)
 N_EVADER_MOVES = len(EVADER_MOVES)
 

@@ -3,8 +3,11 @@
 'paper': own position followed by the perceived positions of the others, each divided
 by the arena size (x / L, y / W). A pursuer's others are the evaders, in index order,
 a missing one padded with the pursuer's own position; an evader's others are the
-pursuers, one out of play padded with the evader's own position. 'paper+regime'
-appends, for a pursuer, two flags per evader: (fresh, delayed).
+pursuers, one out of play (or out of sight, with `occlude_evaders`) padded with the
+evader's own position. 'paper+regime' appends, for a pursuer, two flags per evader:
+(fresh, delayed). 'paper+velocity' (physical mode) appends every agent's own velocity,
+cells per control step divided by the longest move (`MAX_MOVE`, 2), so in [-1, 1]
+while the body moves no faster than it is ever commanded to.
 
 | agent   | 'paper' layout                          | length     |
 |---------|-----------------------------------------|------------|
@@ -18,6 +21,7 @@ import functools
 
 import numpy as np
 
+from crs_mujoco.game.moves import MAX_MOVE
 from crs_mujoco.game.sensor import DELAYED, FRESH
 
 
@@ -35,24 +39,42 @@ def _encode(cells: np.ndarray, arena_size) -> np.ndarray:
     return (cells / _scale(tuple(arena_size))).astype(np.float32).reshape(B, N, -1)
 
 
+def _with_velocity(out: np.ndarray, velocity: np.ndarray | None) -> np.ndarray:
+    if velocity is None:
+        return out
+    return np.concatenate([out, (velocity / MAX_MOVE).astype(np.float32)], axis=-1)
+
+
 def pursuer_observation(
-    own_pos: np.ndarray, perceived_pos: np.ndarray, regime: np.ndarray, arena_size, mode: str
+    own_pos: np.ndarray,
+    perceived_pos: np.ndarray,
+    regime: np.ndarray,
+    arena_size,
+    mode: str,
+    velocity: np.ndarray | None = None,
 ) -> np.ndarray:
-    """own_pos: (B, NP, 2) int64; perceived_pos: (B, NP, NE, 2) int64 (own where missing);
-    regime: (B, NP, NE) int8. Returns (B, NP, D) float32."""
+    """own_pos: (B, NP, 2) int64 (float64 metres in the physical mode); perceived_pos:
+    (B, NP, NE, 2) (own where missing); regime: (B, NP, NE) int8; velocity: (B, NP, 2)
+    cells per step, appended under 'paper+velocity'. Returns (B, NP, D) float32."""
     out = _encode(np.concatenate([own_pos[:, :, None], perceived_pos], axis=2), arena_size)
     if mode == "paper+regime":
         B, NP = own_pos.shape[:2]
         flags = np.stack([regime == FRESH, regime == DELAYED], -1).reshape(B, NP, -1)
         out = np.concatenate([out, flags.astype(np.float32)], axis=-1)
-    return out
+    return _with_velocity(out, velocity if mode == "paper+velocity" else None)
 
 
 def evader_observation(
-    own_pos: np.ndarray, pursuer_pos: np.ndarray, pursuer_in_play: np.ndarray, arena_size
+    own_pos: np.ndarray,
+    pursuer_pos: np.ndarray,
+    pursuer_in_play: np.ndarray,
+    arena_size,
+    velocity: np.ndarray | None = None,
 ) -> np.ndarray:
-    """own_pos: (B, NE, 2) int64; pursuer_pos: (B, NP, 2); pursuer_in_play: (B, NP) bool.
-    Returns (B, NE, D) float32."""
+    """own_pos: (B, NE, 2); pursuer_pos: (B, NP, 2); pursuer_in_play: (B, NP) bool, or
+    (B, NE, NP) the pursuers each evader sees; velocity: (B, NE, 2) cells per step,
+    appended when given. Returns (B, NE, D) float32."""
     own = own_pos[:, :, None, :]
-    others = np.where(pursuer_in_play[:, None, :, None], pursuer_pos[:, None, :, :], own)
-    return _encode(np.concatenate([own, others], axis=2), arena_size)
+    seen = pursuer_in_play if pursuer_in_play.ndim == 3 else pursuer_in_play[:, None, :]
+    others = np.where(seen[..., None], pursuer_pos[:, None, :, :], own)
+    return _with_velocity(_encode(np.concatenate([own, others], axis=2), arena_size), velocity)

@@ -108,12 +108,27 @@ RANDOM_MAX = 32
 of the paper's arena)."""
 
 
-def parse_obstacles(value: object, maps: Sequence[str]) -> tuple[str, object]:
+MAP_PREFIX = "obstacles_"
+"""Obstacle maps are the files `models/obstacles_<name>.xml` (`sim/obstacle_maps.py`)."""
+
+
+def map_names() -> list[str]:
+    """The obstacle maps shipped in models/, sorted."""
+    from crs_mujoco import resources
+
+    folder = resources.models_dir()
+    return sorted(p.stem[len(MAP_PREFIX) :] for p in folder.glob(f"{MAP_PREFIX}*.xml"))
+
+
+def parse_obstacles(
+    value: object, maps: Sequence[str], field: str = "obstacles"
+) -> tuple[str, object]:
     """The `obstacles` knob: ("none", None), ("map", name) for a map of `maps`, or
-    ("random", N) for "random:N" (N boxes drawn per episode, 1 <= N <= RANDOM_MAX)."""
+    ("random", N) for "random:N" (N boxes drawn per episode, 1 <= N <= RANDOM_MAX).
+    `field` names the knob in the error."""
     allowed = f"'none', a map ({', '.join(repr(m) for m in maps)}) or 'random:N' with 1 <= N <= {RANDOM_MAX}"
     if not isinstance(value, str):
-        raise ValueError(f"obstacles={value!r} is invalid: expected {allowed}")
+        raise ValueError(f"{field}={value!r} is invalid: expected {allowed}")
     if value == "none":
         return ("none", None)
     if value in maps:
@@ -122,7 +137,7 @@ def parse_obstacles(value: object, maps: Sequence[str]) -> tuple[str, object]:
         count = value.removeprefix("random:")
         if count.isdigit() and 1 <= int(count) <= RANDOM_MAX:
             return ("random", int(count))
-    raise ValueError(f"obstacles={value!r} is invalid: expected {allowed}")
+    raise ValueError(f"{field}={value!r} is invalid: expected {allowed}")
 
 
 def episode_obstacles(

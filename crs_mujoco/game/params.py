@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from crs_mujoco.game.arena import Arena
-from crs_mujoco.game.config import EnvConfig
+from crs_mujoco.game.config import PHYSICAL_DEFAULTS, EnvConfig
 
 SHAPE_FIELDS = (
     "arena_size",
@@ -29,9 +29,10 @@ SHAPE_FIELDS = (
     "dynamics",
     "physics_substeps",
     "invalid_moves",
+    *PHYSICAL_DEFAULTS,
 )
-"""Fields every env of one batch must share: those that fix array shapes or the model,
-and `invalid_moves` (what `BatchedPursuit.step` does with a move the mask forbids is one
+"""Fields every env of one batch must share: those that fix array shapes or the model
+(the physical knobs among them), and `invalid_moves` (what `BatchedPursuit.step` does with a move the mask forbids is one
 choice per batch)."""
 
 

@@ -6,7 +6,10 @@ to that evader lies in the scenario's band ((0, rc] or (rc, rd]); all start cell
 distinct. Instead of rejecting whole cells, a pursuer's cell is drawn uniformly from
 the precomputed lattice offsets of the band that land inside and free, which is the
 same distribution. If some pursuer has no such cell, or two evaders drew the same
-cell, the whole draw is repeated.
+cell, the whole draw is repeated. In the physical mode with obstacles the cells whose
+agent disc would overlap an obstacle (`excluded_cells`) are not free: an evader drawn
+on one redraws the whole attempt, a pursuer's band cells skip them (docs/rules.md:
+Physical mode); without excluded cells the draws are exactly the grid mode's.
 
 The band is never listed whole (with rd in the thousands it would hold millions of
 offsets): for each dx its dy form at most two runs (`band_runs`), and the k-th offset
@@ -16,10 +19,13 @@ inside the arena are ever listed. Memory and time grow with the arena, not the r
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 from crs_mujoco.game.bands import band_runs, expand_runs, runs_within
 from crs_mujoco.game.config import EnvConfig
+from crs_mujoco.game.obstacles import point_clearance
 
 MAX_DRAWS = 1000
 """Whole-configuration redraws before the sampler gives up with a clear error."""
@@ -31,6 +37,16 @@ def in_band(a: np.ndarray, b: np.ndarray, lo: float, hi: float) -> np.ndarray:
     a, b = np.asarray(a, dtype=np.int64), np.asarray(b, dtype=np.int64)
     d = np.sqrt(a * a + b * b)
     return (d > lo) & (d <= hi)
+
+
+def excluded_cells(
+    obstacles: Sequence[dict], arena_size: tuple[int, int], radius: float
+) -> np.ndarray:
+    """(L + 1, W + 1) bool: lattice cells (x, y) where a disc of `radius` would overlap
+    an obstacle (clearance <= radius: touching counts)."""
+    L, W = arena_size
+    cells = np.stack(np.meshgrid(np.arange(L + 1), np.arange(W + 1), indexing="ij"), -1)
+    return point_clearance(cells, obstacles) <= radius
 
 
 TRIES = 8
@@ -76,8 +92,11 @@ class StartSampler:
         p, e = self.sample_batch([rng])
         return p[0], e[0]
 
-    def sample_batch(self, rngs: list[np.random.Generator]) -> tuple[np.ndarray, np.ndarray]:
-        """One draw per generator: returns ((E, NP, 2), (E, NE, 2)) int64 cells."""
+    def sample_batch(
+        self, rngs: list[np.random.Generator], excluded: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """One draw per generator: returns ((E, NP, 2), (E, NE, 2)) int64 cells.
+        excluded: (E, L + 1, W + 1) bool cells no agent may start on (`excluded_cells`)."""
         cfg = self.config
         E, NP, NE = len(rngs), cfg.n_pursuers, cfg.n_evaders
         n_uniforms = NE + NP * (TRIES + 1)
@@ -86,7 +105,7 @@ class StartSampler:
         todo = np.arange(E)
         for _ in range(MAX_DRAWS):
             u = np.stack([rngs[j].random(n_uniforms) for j in todo])
-            p, e, ok = self._attempt(u)
+            p, e, ok = self._attempt(u, None if excluded is None else excluded[todo])
             pursuers[todo[ok]] = p[ok]
             evaders[todo[ok]] = e[ok]
             todo = todo[~ok]
@@ -98,8 +117,11 @@ class StartSampler:
             f"n_pursuers={cfg.n_pursuers}, n_evaders={cfg.n_evaders}); enlarge the arena"
         )
 
-    def _attempt(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """u: (E, NE + NP * (TRIES + 1)) uniforms. Returns (pursuers, evaders, ok (E,))."""
+    def _attempt(
+        self, u: np.ndarray, excluded: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """u: (E, NE + NP * (TRIES + 1)) uniforms; excluded: (E, L + 1, W + 1) bool or
+        None. Returns (pursuers, evaders, ok (E,))."""
         cfg = self.config
         L, W = cfg.arena_size
         NP, NE = cfg.n_pursuers, cfg.n_evaders
@@ -110,6 +132,8 @@ class StartSampler:
         ok = np.ones(E, dtype=bool)
         for k in range(1, NE):
             ok &= ~(cells[:, :k] == cells[:, k : k + 1]).any(-1)
+        if excluded is not None:
+            ok &= ~excluded[np.arange(E)[:, None], evaders[..., 0], evaders[..., 1]].any(-1)
         taken = [evaders[:, k] for k in range(NE)]
         pursuers = np.zeros((E, NP, 2), dtype=np.int64)
         rows = np.arange(E)
@@ -117,6 +141,10 @@ class StartSampler:
         def free_cells(candidates: np.ndarray, envs: np.ndarray = rows) -> np.ndarray:
             x, y = candidates[..., 0], candidates[..., 1]
             free = self.arena.inside(candidates)
+            if excluded is not None:
+                shape = (len(envs),) + (1,) * (candidates.ndim - 2)
+                cx, cy = np.clip(x, 0, L), np.clip(y, 0, W)
+                free &= ~excluded[envs.reshape(shape), cx, cy]
             for cell in taken:
                 cell = cell[envs]
                 shape = (len(envs),) + (1,) * (candidates.ndim - 2)

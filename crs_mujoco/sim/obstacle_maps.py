@@ -13,14 +13,10 @@ from __future__ import annotations
 import functools
 
 from crs_mujoco import resources
-from crs_mujoco.game.obstacles import check_obstacle, fits_arena
+from crs_mujoco.game.obstacles import MAP_PREFIX as PREFIX
+from crs_mujoco.game.obstacles import check_obstacle, fits_arena, map_names
 
-PREFIX = "obstacles_"
-
-
-def map_names() -> list[str]:
-    """The maps shipped in models/, sorted."""
-    return sorted(p.stem[len(PREFIX) :] for p in resources.models_dir().glob(f"{PREFIX}*.xml"))
+__all__ = ["PREFIX", "load_map", "map_names"]
 
 
 @functools.lru_cache(maxsize=32)

@@ -1,17 +1,19 @@
-"""The physical dynamics (being built): bodies with mass, force-limited velocity control and
-contacts, many arenas tiled in one model.
+"""The physical dynamics (docs/rules.md: Physical mode): bodies with mass,
+force-limited velocity control and contacts, many arenas tiled in one model.
 
-Each agent is the sphere of its MJCF template (`models/pursuer.xml`, `evader.xml`: 1 kg,
-radius 0.4 m) on two slide joints, driven through its two motors (`gear` set to the
-side's force limit, control in [-1, 1]) by a velocity controller run every substep:
+Each agent is the sphere of its MJCF template (`models/pursuer.xml`, `evader.xml`: 1 kg)
+of radius `body_radius` on two slide joints, driven through its two motors (`gear` set
+to the side's force limit, control in [-1, 1]) by a velocity controller run every substep:
 
     force = clip(kv * (v_target - v), -max_force, max_force),   kv = mass / substep
 
 so that without the limit the body reaches the commanded velocity in one substep, and
 with it accelerates at most at max_force / mass. A move (dx, dy) commands the velocity
 (dx, dy) cells per control step (a control step is `timestep` of `models/arena.xml`,
-one second, cut into `substeps` MuJoCo steps) for the whole step. Contacts are on:
-agents against the walls (when the arena has them) and against each other.
+one second, cut into `physics_substeps` MuJoCo steps) for the whole step. Contacts are
+on: agents against the walls (when the arena has them), the obstacles and (knob
+`agent_contacts`) each other. An agent out of play holds still where it left play and
+takes no part in contacts (docs/rules.md: Physical mode).
 
 Contacts are detected `margin` ahead: the most a body travels in one substep at the
 largest move (2 cells a step, so 2 / substeps metres). A body moving at 2 m/s with 20
@@ -31,73 +33,47 @@ thread it is the faster, and it needs no copy of the state per substep.
 
 from __future__ import annotations
 
-import dataclasses
-import math
 from collections.abc import Sequence
-from dataclasses import dataclass
 
 import mujoco
 import numpy as np
 
 from crs_mujoco.game.config import EnvConfig
-from crs_mujoco.game.moves import EVADER_MOVES
+from crs_mujoco.game.moves import MAX_MOVE
 from crs_mujoco.game.obstacles import check_obstacle
+from crs_mujoco.game.params import Params, as_params
 from crs_mujoco.sim.physics import (
     OBSTACLE_HEIGHT,
     TILE_BLOCK,
+    TOP_CAMERA,
     agent_names,
     build_model,
     tile_origins,
 )
 from crs_mujoco.sim.sight import SightModels, place_geom
 
-MAX_MOVE = float(np.sqrt((EVADER_MOVES**2).sum(-1)).max())
-"""Cells per control step of the longest move (2: the evaders' moves hold the pursuers')."""
-
-
-@dataclass(frozen=True)
-class PhysicalParams:
-    """The knobs of the physical dynamics (defaults: see docs/rules.md when it is wired)."""
-
-    substeps: int = 20
-    """MuJoCo steps per control step (a control step is one second)."""
-    pursuer_max_force: float = 4.0
-    """Newtons: a 1 kg pursuer reaches 2 cells per step from rest in half a step."""
-    evader_max_force: float = 4.0
-    """Newtons, the evaders' limit."""
-    agent_contacts: bool = True
-    """Agents collide with each other (always with walls and obstacles)."""
-
-    def __post_init__(self) -> None:
-        if not (
-            isinstance(self.substeps, int)
-            and not isinstance(self.substeps, bool)
-            and self.substeps >= 1
-        ):
-            raise ValueError(f"substeps={self.substeps!r} is invalid: expected an integer >= 1")
-        for name in ("pursuer_max_force", "evader_max_force"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                raise ValueError(
-                    f"{name}={value!r} is invalid: expected a finite number > 0 (newtons)"
-                )
-
 
 class PhysicalArenas:
-    """`num_envs` arenas of `config` (its arena, teams and boundary) with physical bodies."""
+    """`num_envs` arenas of a physical `config` (its arena, teams, boundary and physical
+    knobs; per-env `Params` may differ in the boundary) with physical bodies."""
 
     def __init__(
         self,
-        config: EnvConfig,
+        config: EnvConfig | Params,
         num_envs: int,
-        params: PhysicalParams | None = None,
         obstacles: Sequence[Sequence[dict]] | None = None,
     ) -> None:
         """`obstacles`: per env, its obstacle dicts (`game/obstacles.py`); every env has
         the same shapes in the same order (a map, or `random:N` boxes), placed as it says
         (`set_obstacles` moves them later, e.g. per episode)."""
+        params = as_params(config)
+        config = params.shape
+        if not config.physical:
+            raise ValueError(
+                f"PhysicalArenas needs EnvConfig.dynamics='physical'; got {config.dynamics!r}"
+            )
         self.config = config
-        self.params = params or PhysicalParams()
+        self.substeps = config.physics_substeps
         self.num_envs = num_envs
         per_env = [list(o) for o in obstacles] if obstacles is not None else [[]] * num_envs
         if len(per_env) != num_envs:
@@ -105,8 +81,7 @@ class PhysicalArenas:
                 f"obstacles: expected one list per env ({num_envs}), got {len(per_env)}"
             )
         template = [check_obstacle(o, f"obstacles[0][{i}]") for i, o in enumerate(per_env[0])]
-        base = dataclasses.replace(config, physics_substeps=self.params.substeps)
-        self.model = build_model(base, num_envs, physical=True, obstacles=template)
+        self.model = build_model(params, num_envs, physical=True, obstacles=template)
         self.data = mujoco.MjData(self.model)
         n = config.n_agents
         self.n_pursuers = config.n_pursuers
@@ -114,7 +89,7 @@ class PhysicalArenas:
         self.qvel = self.data.qvel.reshape(num_envs, n, 2)
         self.ctrl = self.data.ctrl.reshape(num_envs, n, 2)
         self.substep_s = self.model.opt.timestep
-        self.period_s = self.substep_s * self.params.substeps
+        self.period_s = self.substep_s * self.substeps
         names = agent_names(config)
         bodies = np.empty((num_envs, n), dtype=np.int64)
         for b in range(num_envs):
@@ -123,8 +98,8 @@ class PhysicalArenas:
         self.mass = self.model.body_mass[bodies]  # (B, N)
         force = np.where(
             np.arange(n) < self.n_pursuers,
-            self.params.pursuer_max_force,
-            self.params.evader_max_force,
+            config.pursuer_max_force,
+            config.evader_max_force,
         )
         self.max_force = np.broadcast_to(force[None, :, None], (num_envs, n, 2)).copy()
         self.model.actuator_gear[:, 0] = self.max_force.reshape(-1)
@@ -132,32 +107,32 @@ class PhysicalArenas:
         self.kv = (self.mass / self.substep_s)[..., None]
         # which agent each geom is, and which geoms are walls: for the wall-contact flags
         self._agent_of_geom = np.full(self.model.ngeom, -1, dtype=np.int64)
+        self._geom_of_agent = np.full((num_envs, n), -1, dtype=np.int64)
         for b in range(num_envs):
             for j in range(n):
                 for g in np.flatnonzero(self.model.geom_bodyid == bodies[b, j]):
                     self._agent_of_geom[g] = b * n + j
+                    self._geom_of_agent[b, j] = g
         self._wall = np.array(
             ["/wall_" in (self.model.geom(g).name or "") for g in range(self.model.ngeom)]
         )
         # detect contacts one substep's largest travel ahead; shrink the collision spheres
         # by as much, so that bodies still meet walls and each other at their radius
-        self.margin = MAX_MOVE / self.params.substeps
+        self.margin = MAX_MOVE / self.substeps  # below body_radius (EnvConfig checks)
         agent_geoms = self._agent_of_geom >= 0
-        self.radius = float(self.model.geom_size[agent_geoms, 0].max())
-        if self.margin >= self.radius:
-            raise ValueError(
-                f"substeps={self.params.substeps} is too few: a body would travel "
-                f"{self.margin:g} m a substep, more than its radius {self.radius:g} m"
-            )
-        self.model.geom_size[agent_geoms, 0] -= self.margin
-        self.model.geom_rbound[agent_geoms] -= self.margin
+        self.radius = config.body_radius
+        self.model.geom_size[agent_geoms, 0] = self.radius - self.margin
+        self.model.geom_rbound[agent_geoms] = self.radius - self.margin
         self.model.geom_margin[agent_geoms] = self.margin
-        if not self.params.agent_contacts:
-            agents = self._agent_of_geom >= 0
-            self.model.geom_contype[agents] = 2
-            self.model.geom_conaffinity[agents] = (
+        if not config.agent_contacts:
+            self.model.geom_contype[agent_geoms] = 2
+            self.model.geom_conaffinity[agent_geoms] = (
                 1  # walls (type 1) see agents, agents not each other
             )
+        self._contype = self.model.geom_contype[self._geom_of_agent].copy()
+        self._conaffinity = self.model.geom_conaffinity[self._geom_of_agent].copy()
+        self._frozen = np.zeros((num_envs, n), dtype=bool)
+        """Agents out of play: held still, out of every contact."""
         self.origins = tile_origins(num_envs, config.arena_size)
         self._shapes = [o["shape"] for o in template]
         self._obstacles: list[list[dict]] = [[] for _ in range(num_envs)]
@@ -172,6 +147,8 @@ class PhysicalArenas:
             dtype=np.int64,
         ).reshape(num_envs, len(template))
         self._sight = SightModels([template] * num_envs)
+        self.occludes = bool(template) and config.occlusion == "block"
+        """Whether obstacles block sight (`sight`)."""
         for b, items in enumerate(per_env):
             self.set_obstacles(b, items, forward=False)
         mujoco.mj_forward(self.model, self.data)
@@ -198,32 +175,106 @@ class PhysicalArenas:
         if forward:
             mujoco.mj_forward(self.model, self.data)
 
-    def sight_blocked(self) -> np.ndarray:
-        """(B, NP, NE) bool: each pursuer's link to each evader crosses an obstacle now
-        (MuJoCo ray casts against the sight geoms, `sim/sight.py`)."""
+    def sight_blocked(self, envs: np.ndarray | None = None) -> np.ndarray:
+        """(E, NP, NE) bool: each pursuer's link to each evader crosses an obstacle now, in
+        the envs `envs` (all by default) (MuJoCo ray casts against the sight geoms,
+        `sim/sight.py`)."""
         p = self.n_pursuers
-        out = np.zeros((self.num_envs, p, self.config.n_agents - p), dtype=bool)
+        envs = np.arange(self.num_envs) if envs is None else np.asarray(envs, dtype=np.int64)
         if not self._shapes:
-            return out
-        return self._sight.blocked(self.qpos[:, :p], self.qpos[:, p:])
+            return np.zeros((len(envs), p, self.config.n_agents - p), dtype=bool)
+        return self._sight.blocked(self.qpos[envs, :p], self.qpos[envs, p:], envs)
+
+    def sight(self, envs: np.ndarray | None = None) -> np.ndarray | None:
+        """(E, NP, NE) bool: each pursuer's line of sight to each evader is clear now (in
+        the envs `envs`, all by default); None when nothing can block it (no obstacles,
+        or `occlusion='none'`)."""
+        return ~self.sight_blocked(envs) if self.occludes else None
 
     def set_positions(self, positions: np.ndarray) -> None:
-        """Place every agent at rest at `positions` (B, N, 2) metres."""
-        self.qpos[...] = positions
-        self.qvel[...] = 0.0
+        """Place every agent at rest at `positions` (B, N, 2) metres, all in play."""
+        self.place(np.arange(self.num_envs), positions)
+
+    def place(self, envs: np.ndarray, positions: np.ndarray) -> None:
+        """Start the envs `envs` afresh: their agents at rest at `positions` (E, N, 2)
+        metres, all in play (in contacts again)."""
+        envs = np.asarray(envs, dtype=np.int64)
+        self.qpos[envs] = positions
+        self.qvel[envs] = 0.0
+        self._set_frozen(envs, np.zeros((len(envs), self.config.n_agents), dtype=bool))
+        mujoco.mj_forward(self.model, self.data)
+
+    def freeze(self, out_of_play: np.ndarray) -> None:
+        """Hold the agents where `out_of_play` (B, N) holds still and out of contacts
+        (they left play); the others take part as before."""
+        changed = out_of_play != self._frozen
+        if np.count_nonzero(changed):
+            envs = np.flatnonzero(changed.any(-1))
+            self._set_frozen(envs, out_of_play[envs])
+
+    def _set_frozen(self, envs: np.ndarray, frozen: np.ndarray) -> None:
+        geoms = self._geom_of_agent[envs]
+        self.model.geom_contype[geoms] = np.where(frozen, 0, self._contype[envs])
+        self.model.geom_conaffinity[geoms] = np.where(frozen, 0, self._conaffinity[envs])
+        self._frozen[envs] = frozen
+
+    def update_kinematics(self) -> None:
+        """Recompute body poses from qpos (for rendering)."""
+        mujoco.mj_kinematics(self.model, self.data)
+
+    def camera_name(self, env: int) -> str:
+        """Name of env `env`'s top-down camera in the tiled model."""
+        return f"block_{env // TILE_BLOCK}/env_{env}/{TOP_CAMERA}"
+
+    def world_origin(self) -> np.ndarray:
+        """(B, 2) world position of each env's lattice origin (metres)."""
+        return self.origins.copy()
+
+    def set_team_positions(self, pursuer_pos: np.ndarray, evader_pos: np.ndarray) -> None:
+        """Place the pursuers (B, NP, 2) and evaders (B, NE, 2) at rest (metres)."""
+        self.set_positions(np.concatenate([pursuer_pos, evader_pos], 1))
+
+    def velocity(self) -> np.ndarray:
+        """(B, N, 2) float64: the agents' velocities, cells per control step."""
+        return self.qvel * self.period_s
+
+    def get_state(self) -> dict:
+        """Everything to continue the physics exactly (MuJoCo's integration state, the
+        agents out of play, the obstacles)."""
+        spec = mujoco.mjtState.mjSTATE_INTEGRATION
+        state = np.empty(mujoco.mj_stateSize(self.model, spec))
+        mujoco.mj_getState(self.model, self.data, state, spec)
+        return {
+            "mj_state": state,
+            "frozen": self._frozen.copy(),
+            "obstacles": [self.obstacles(b) for b in range(self.num_envs)],
+        }
+
+    def set_state(self, saved: dict) -> None:
+        """Continue from `get_state`'s dict of a model of the same shape."""
+        for b, items in enumerate(saved["obstacles"]):
+            self.set_obstacles(b, items, forward=False)
+        self._set_frozen(np.arange(self.num_envs), saved["frozen"])
+        spec = mujoco.mjtState.mjSTATE_INTEGRATION
+        mujoco.mj_setState(self.model, self.data, saved["mj_state"], spec)
         mujoco.mj_forward(self.model, self.data)
 
     def step(self, moves: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Command the velocity `moves` (B, N, 2) cells per control step for one step.
+        """Command the velocity `moves` (B, N, 2) cells per control step for one step;
+        agents out of play (`freeze`) hold still whatever their moves.
 
         Returns (positions (B, N, 2) float64 metres, the smallest pursuer-evader centre
         distance over the substeps (B, NP, NE), wall contact during the step (B, N) bool).
         """
         target = np.asarray(moves, dtype=np.float64) / self.period_s
+        frozen = self._frozen
+        if np.count_nonzero(frozen):
+            target = np.where(frozen[..., None], 0.0, target)
+            self.qvel[frozen] = 0.0
         n, p = self.config.n_agents, self.n_pursuers
         closest = np.full((self.num_envs, p, n - p), np.inf)
         touched = np.zeros(self.num_envs * n, dtype=bool)
-        for _ in range(self.params.substeps):
+        for _ in range(self.substeps):
             force = np.clip(self.kv * (target - self.qvel), -self.max_force, self.max_force)
             self.ctrl[...] = force / self.max_force
             mujoco.mj_step(self.model, self.data)

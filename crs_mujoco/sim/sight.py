@@ -86,15 +86,18 @@ class SightModels:
             place_geom(model, g, o, SIGHT_MARGIN, 0.0, SIGHT_HEIGHT)
         mujoco.mj_kinematics(model, self.datas[env])
 
-    def blocked(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        """(B, P, E) bool: pursuer p of env g at a[g, p] sees evader e at b[g, e] through
-        an obstacle (arena metres)."""
+    def blocked(
+        self, a: np.ndarray, b: np.ndarray, envs: Sequence[int] | None = None
+    ) -> np.ndarray:
+        """(G, P, E) bool: pursuer p of env envs[g] at a[g, p] sees evader e at b[g, e]
+        through an obstacle (arena metres); envs: all in order by default."""
         B, P, E = a.shape[0], a.shape[1], b.shape[1]
         out = np.zeros((B, P, E), dtype=bool)
         if not self.shapes:
             return out
-        for g in range(B):
-            out[g] = rays_blocked(self.models[g], self.datas[g], a[g], b[g])
+        envs = range(B) if envs is None else envs
+        for g, env in enumerate(envs):
+            out[g] = rays_blocked(self.models[env], self.datas[env], a[g], b[g])
         return out
 
 
