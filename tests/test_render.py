@@ -181,15 +181,35 @@ def test_the_arena_camera_draws_what_the_renderer_drew_before_the_caption_band(c
     assert render_reference.BAND == CAPTION_BAND_PX
     cfg, frame, history = render_reference.CASES[case]()
     size = render_reference.SIZE
-    with TraceRenderer(cfg, size, size, caption=False) as r:
+    with TraceRenderer(cfg, size, size, caption=False, headings=False) as r:
         plain = r.render(frame, history)
         exact = _same_gl_as_the_references(r)
     _assert_same_pixels(plain, iio.imread(render_reference.reference_path(case, size)), exact)
-    with TraceRenderer(cfg, size, size) as r:
+    with TraceRenderer(cfg, size, size, headings=False) as r:
         framed = r.render(frame, history)
         assert r.band == CAPTION_BAND_PX and r.view_height == size - r.band
     ref = iio.imread(render_reference.reference_path(case, size - CAPTION_BAND_PX))
     _assert_same_pixels(framed[CAPTION_BAND_PX:], ref, exact)
+
+
+def test_heading_markers_point_along_each_agents_last_move():
+    """wall_2v2: evader_0 moves east (+1 a step), pursuer_0 north, pursuer_1 stands. A
+    heading marker is dark: the pixels just past an agent's disc along its move are dark
+    with headings, not without; nothing is drawn for an agent that stood still."""
+    cfg, frame, history = render_reference.wall_2v2()
+    with TraceRenderer(cfg, headings=True) as r:
+        on = r.render(frame, history).astype(int)
+        px = r.metres_per_px
+        where = lambda xy: tuple(np.rint(r.pixel([xy])[0]).astype(int))  # noqa: E731
+    with TraceRenderer(cfg, headings=False) as r:
+        off = r.render(frame, history).astype(int)
+    reach = 1.6 * max(0.4, 5.0 * px)  # past the disc (AGENT_PX), within HEADING_REACH
+    e0, p0, p1 = frame.evader_pos[0], frame.pursuer_pos[0], frame.pursuer_pos[1]
+    for tip in ((e0[0] + reach, e0[1]), (p0[0], p0[1] + reach)):
+        c, row = where(tip)
+        assert on[row, c].max() < 90 and off[row, c].max() > 150
+    c, row = where((p1[0] + reach, p1[1]))
+    assert np.array_equal(on[row - 2 : row + 3, c - 2 : c + 3], off[row - 2 : row + 3, c - 2 : c + 3])
 
 
 @pytest.mark.parametrize("camera", ["arena", "agents"])

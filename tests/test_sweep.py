@@ -57,7 +57,8 @@ def test_grid_sizes_per_preset(preset, per_setting):
     for name in grid.SETTINGS:
         assert len(grid.expand([preset], name)) == per_setting
     assert len(grid.expand([preset], "both")) == 2 * per_setting
-    assert len(grid.expand([preset], "all")) == len(grid.expand([preset])) == 3 * per_setting
+    assert len(grid.expand([preset], "grid")) == len(grid.expand([preset])) == 3 * per_setting
+    assert len(grid.expand([preset], "all")) == len(grid.SETTINGS) * per_setting == 5 * per_setting
 
 
 def test_the_single_figure_delay_presets_split_delay_into_its_two_figures():

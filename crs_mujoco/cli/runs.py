@@ -25,6 +25,12 @@ from crs_mujoco.files import (
 from crs_mujoco.game.config import EnvConfig
 
 
+def _dynamics(config) -> str:
+    """', physical (obstacles=...)' for a physical config, '' in grid mode."""
+    if not config.physical:
+        return ""
+    return f", dynamics=physical, obstacles={config.obstacles}"
+
 def cmd_rollout(args: argparse.Namespace) -> Path | None:
     from crs_mujoco.experiments.rollout import envs_used, fixed_policy, play
 
@@ -53,7 +59,7 @@ def cmd_rollout(args: argparse.Namespace) -> Path | None:
     print(
         f"{args.pursuer_policy} pursuers vs {args.evader_policy} evaders, "
         f"{config.n_pursuers}P/{config.n_evaders}E, boundary={config.boundary}, "
-        f"masks={config.pursuer_mask}/{config.evader_mask}, seed={args.seed}"
+        f"masks={config.pursuer_mask}/{config.evader_mask}{_dynamics(config)}, seed={args.seed}"
     )
     print(format_summary(summary))
     if args.out is None:
@@ -118,7 +124,7 @@ def cmd_train(args: argparse.Namespace) -> Path:
     print(
         f"training {len(run.seeds)} run(s): {run.pursuer_policy} pursuers vs {run.evader_policy} evaders, "
         f"{game.n_pursuers}P/{game.n_evaders}E, boundary={game.boundary}, "
-        f"masks={game.pursuer_mask}/{game.evader_mask}, {run.train_episodes} train + "
+        f"masks={game.pursuer_mask}/{game.evader_mask}{_dynamics(game)}, {run.train_episodes} train + "
         f"{run.test_episodes} test episodes, device={device}"
     )
     try:

@@ -53,11 +53,13 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     sw.add_argument("--seeds", type=int, default=1, help="seeds 0..S-1 per cell (default 1)")
     sw.add_argument(
         "--setting",
-        default="all",
+        default="grid",
         metavar="NAMES",
         help="settings, comma-separated: exit-paper (the paper's rules), walled-paper "
-        "(walls instead of exits), walled-halfplane (walls and the halfplane masks); "
-        "'all' (default) or 'both' (exit-paper,walled-halfplane)",
+        "(walls instead of exits), walled-halfplane (walls and the halfplane masks), "
+        "physical (walled-paper with bodies, forces and contacts), physical-obstacles "
+        "(the same among random obstacles); 'grid' (default: the three grid settings), "
+        "'all' or 'both' (exit-paper,walled-halfplane)",
     )
     sw.add_argument(
         "--quick", action="store_true", help="first and last value of each axis, 4+4 episodes"

@@ -36,6 +36,9 @@ from crs_mujoco.experiments import presets as preset_files
 from crs_mujoco.game.params import SHAPE_FIELDS
 from crs_mujoco.learn.run import COMMON_FIELDS, TEAM_FIELDS, RunConfig
 
+PHYSICAL_OBSTACLES = "random:8"
+"""The obstacles of the `physical-obstacles` setting: 8 boxes drawn per episode from its
+seed (half sizes 1-5 m), so that a result holds over layouts, not for one map."""
 SETTINGS: dict[str, dict[str, Any]] = {
     "exit-paper": {"boundary": "exit", "pursuer_mask": "paper", "evader_mask": "paper"},
     "walled-paper": {"boundary": "wall", "pursuer_mask": "paper", "evader_mask": "paper"},
@@ -44,17 +47,38 @@ SETTINGS: dict[str, dict[str, Any]] = {
         "pursuer_mask": "halfplane",
         "evader_mask": "halfplane",
     },
+    "physical": {
+        "dynamics": "physical",
+        "boundary": "wall",
+        "pursuer_mask": "paper",
+        "evader_mask": "paper",
+    },
+    "physical-obstacles": {
+        "dynamics": "physical",
+        "boundary": "wall",
+        "pursuer_mask": "paper",
+        "evader_mask": "paper",
+        "obstacles": PHYSICAL_OBSTACLES,
+    },
 }
 """The setting axis, each named for its boundary and its masks: `exit-paper` is the
 paper's rules as written (agents leave play at the edge, the paper's masks);
 `walled-paper` changes one thing, walls instead of exits; `walled-halfplane` changes
-the masks too (`train/walled.toml`: hover and every move towards the aim). Everything
-else is the preset's."""
+the masks too (`train/walled.toml`: hover and every move towards the aim). `physical`
+is `walled-paper` played by bodies with mass, force limits and contacts (docs/rules.md:
+Physical mode), `physical-obstacles` the same among obstacles that block motion and
+sight (`PHYSICAL_OBSTACLES`). Everything else is the preset's."""
 SETTING_ALIASES = {"literal": "exit-paper", "walled": "walled-halfplane"}
 """Names of earlier versions, still read (rows and grids written with them) and accepted."""
-SETTING_GROUPS = {"all": tuple(SETTINGS), "both": ("exit-paper", "walled-halfplane")}
-"""`--setting all`: every setting; `both`: the pair of earlier versions' default."""
-SETTING_FIELDS = ("boundary", "pursuer_mask", "evader_mask")
+GRID_SETTINGS = ("exit-paper", "walled-paper", "walled-halfplane")
+SETTING_GROUPS = {
+    "grid": GRID_SETTINGS,
+    "all": tuple(SETTINGS),
+    "both": ("exit-paper", "walled-halfplane"),
+}
+"""`--setting grid` (the default): the grid-mode settings; `all`: every setting, the
+physical ones too; `both`: the pair of earlier versions' default."""
+SETTING_FIELDS = ("boundary", "pursuer_mask", "evader_mask", "dynamics", "obstacles")
 """The env fields the setting axis decides."""
 
 
@@ -180,7 +204,7 @@ def cell_id(run: RunConfig) -> str:
 
 def expand(
     presets: Sequence[str],
-    setting: str | Sequence[str] = "all",
+    setting: str | Sequence[str] = "grid",
     quick: bool = False,
     overrides: Sequence[str] = (),
     train_episodes: int | None = None,

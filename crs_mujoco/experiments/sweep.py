@@ -403,7 +403,7 @@ def run_sweep(
     presets: Sequence[str],
     out: Path,
     seeds: int = 1,
-    setting: str | Sequence[str] = "all",
+    setting: str | Sequence[str] = "grid",
     quick: bool = False,
     backend: str = "local",
     ray_address: str | None = None,

@@ -20,9 +20,14 @@ PALETTE: dict[str, RGBA] = {
     "rc_ring": (*REGIME_RGBA["fresh"][:3], 0.9),
     "rd_ring": (*REGIME_RGBA["delayed"][:3], 0.8),
     "capture": (0.85, 0.62, 0.00, 1.0),
+    "blocked": (0.75, 0.10, 0.55, 0.9),
+    "obstacle": (0.35, 0.33, 0.30, 1.0),
+    "heading": (0.08, 0.08, 0.08, 1.0),
 }
 """Every overlay colour. A ring has the colour of the regime of an evader just inside it
-(rc: fresh, rd: delayed; the rd ring is dashed)."""
+(rc: fresh, rd: delayed; the rd ring is dashed). A link an obstacle blocks (physical
+mode) is drawn in "blocked", whatever the distance; obstacles in "obstacle" (their MJCF
+colour)."""
 CAPTION_RGBA: dict[str, RGBA] = {"band": (0.0, 0.0, 0.0, 1.0), "text": (1.0, 1.0, 1.0, 1.0)}
 """The videos' caption band above the view: the black of the view's margin, white text."""
 ARENA_RGBA: dict[str, RGBA] = {"wall": (0.25, 0.25, 0.25, 1.0), "exit": (0.55, 0.55, 0.85, 1.0)}

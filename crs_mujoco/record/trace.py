@@ -29,7 +29,8 @@ class Frame:
 
     t: int
     pursuer_pos: np.ndarray
-    """(NP, 2) int64 cells (where it left, for a pursuer out of play)."""
+    """(NP, 2) int64 cells (where it left, for a pursuer out of play); float64 metres in
+    the physical mode, as are all positions of a frame."""
     evader_pos: np.ndarray
     """(NE, 2) int64 cells."""
     pursuer_in_play: np.ndarray
@@ -94,6 +95,8 @@ class EpisodeTrace:
     steps: list[Step] = field(default_factory=list)
     labels: dict[str, Any] = field(default_factory=dict)
     """Who played it: phase, run, cell, seed, policies (free-form, JSON-able)."""
+    obstacles: list[dict] = field(default_factory=list)
+    """The episode's obstacles (`BatchedPursuit.obstacles`); none in grid mode."""
 
     @property
     def length(self) -> int:
@@ -190,6 +193,7 @@ class EpisodeRecorder:
             seed_key=int(env.seed_key[b]),
             episode=episode,
             labels=dict(self.labels(b, episode)),
+            obstacles=env.obstacles(b),
         )
         n_e = info["evader_pos"].shape[1]
         trace.frames.append(frame_of(info, b, np.zeros(n_e, dtype=bool)))

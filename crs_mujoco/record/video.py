@@ -46,14 +46,17 @@ import mujoco
 import numpy as np
 
 from crs_mujoco.game.config import EnvConfig
+from crs_mujoco.game.obstacles import segments_blocked
 from crs_mujoco.game.sensor import DELAYED, REGIME_NAMES
 from crs_mujoco.record.camera import CAMERA_WINDOW, CAMERAS, View, agents_views
 from crs_mujoco.record.caption import caption_band, caption_rows
+from crs_mujoco.record.draw import SceneDrawer
 from crs_mujoco.record.gl import install_hint, select_gl_backend
 from crs_mujoco.record.style import PALETTE, REGIME_RGBA
 from crs_mujoco.record.trace import EpisodeTrace, Frame
 from crs_mujoco.sim.physics import TOP_CAMERA, TiledPhysics, agent_names, env_spec
 
+HEADING_RGBA = PALETTE["heading"]
 TRAIL_ALPHA = (0.05, 0.30)
 """Alpha of a trail's oldest and newest segment (faint: the disc marks the agent)."""
 OUT_OF_PLAY_ALPHA = 0.35
@@ -65,6 +68,14 @@ AGENT_PX = 5.0
 RING_PX = 2.0
 LINK_PX = 2.0
 TRAIL_PX = 3.0
+HEADING_PX = 3.0
+"""Width of an agent's heading marker: a stroke along its last move from inside its disc
+out past its rim (the body of a small planar robot and where it is going); the disc's
+centre keeps the agent's colour."""
+HEADING_REACH = 2.2
+"""Length of the heading marker, in agent disc radii."""
+OBSTACLE_DRAWN_HEIGHT = 1.0
+"""Metres an obstacle is drawn tall (the top-down view shows its footprint)."""
 MARKER_PX = 5.0
 """Half-size of the stale-position square and of the capture cross."""
 RING_SEGMENTS = 40
@@ -75,9 +86,6 @@ TRAIL_RUN = 4
 RD_DASH = 2
 """The rd ring draws every RD_DASH-th segment (dashed); the rc ring is solid."""
 
-# Overlays lie flat just above the floor, in this order from the bottom: rings, trails,
-# links, markers. The agents' spheres (and their discs) cover them.
-_Z = {"ring": 0.05, "trail": 0.06, "link": 0.07, "marker": 0.08}
 
 
 # -- frames ---------------------------------------------------------------------------
@@ -109,8 +117,6 @@ def _circle(segments: int) -> np.ndarray:
 
 
 _UNIT_CIRCLE = _circle(RING_SEGMENTS)
-_IDENTITY = np.eye(3).reshape(-1)
-_ZERO3 = np.zeros(3)
 
 
 def _apply_arena_visual(model: mujoco.MjModel, config: EnvConfig) -> None:
@@ -155,6 +161,8 @@ class TraceRenderer:
     pass them as its history).
     caption: draw the caption band (t, rc, rd, tau, captures) above the view; without it
     the view fills the frame.
+    headings: draw each agent's heading marker (its last move), so that an agent reads
+    as a small planar robot: a body and where it is going.
     """
 
     def __init__(
@@ -166,7 +174,9 @@ class TraceRenderer:
         samples: int | None = None,
         camera: str = "arena",
         caption: bool = True,
+        headings: bool = True,
     ) -> None:
+        self.headings = headings
         if camera not in CAMERAS:
             raise ValueError(f"camera={camera!r} is invalid: expected one of {CAMERAS}")
         if trail < 0:
@@ -191,6 +201,9 @@ class TraceRenderer:
             model.vis.quality.offsamples = int(samples)
         try:
             self.renderer = mujoco.Renderer(model, self.view_height, self.width)
+            self.draw = SceneDrawer(self.renderer)
+            self.obstacles: list[dict] = []
+            """The obstacles drawn (`render_trace` sets the trace's)."""
         except ValueError:
             raise
         except Exception as err:  # any GL failure: say what to do
@@ -324,8 +337,8 @@ class TraceRenderer:
         evaders = frame.evader_pos.astype(np.float64) + self._origin
         # Rings around each pursuer in play.
         for i in np.flatnonzero(frame.pursuer_in_play):
-            self._polyline(pursuers[i] + cfg.rc * _UNIT_CIRCLE, "ring", PALETTE["rc_ring"], RING_PX)
-            self._polyline(
+            self.draw.polyline(pursuers[i] + cfg.rc * _UNIT_CIRCLE, "ring", PALETTE["rc_ring"], RING_PX)
+            self.draw.polyline(
                 pursuers[i] + cfg.rd * _UNIT_CIRCLE,
                 "ring",
                 PALETTE["rd_ring"],
@@ -347,87 +360,50 @@ class TraceRenderer:
                 colour = agent_rgba[j].copy()
                 for a, b in _straight_runs(track[:, j], TRAIL_RUN):
                     colour[3] = alphas[b - 1]
-                    self._segment(track[a, j], track[b, j], "trail", colour, TRAIL_PX)
-        # Links coloured by regime; a DELAYED link also marks the stale perceived cell.
+                    self.draw.segment(track[a, j], track[b, j], "trail", colour, TRAIL_PX)
+        # Obstacles (physical mode), as solid footprints under the overlays.
+        for obstacle in self.obstacles:
+            self.draw.solid(obstacle, self._origin, OBSTACLE_DRAWN_HEIGHT, PALETTE["obstacle"])
+        blocked = None
+        if self.obstacles and cfg.occlusion == "block":
+            blocked = segments_blocked(
+                frame.pursuer_pos[:, None], frame.evader_pos[None], self.obstacles
+            )
+        # Links coloured by regime (a link an obstacle blocks in its own colour); a
+        # DELAYED link also marks the stale perceived cell.
         perceived = frame.perceived_pos.astype(np.float64) + self._origin
         for i in np.flatnonzero(frame.pursuer_in_play):
             for k in np.flatnonzero(frame.evader_in_play):
                 regime = int(frame.regime[i, k])
                 colour = REGIME_RGBA[REGIME_NAMES[regime]]
-                self._segment(pursuers[i], evaders[k], "link", colour, LINK_PX)
+                if blocked is not None and blocked[i, k]:
+                    colour = PALETTE["blocked"]
+                self.draw.segment(pursuers[i], evaders[k], "link", colour, LINK_PX)
                 if regime == DELAYED:
-                    self._square(perceived[i, k], MARKER_PX * px, colour)
+                    self.draw.square(perceived[i, k], MARKER_PX * px, colour, LINK_PX)
         # Capture markers: a cross in a ring on the captured evader's cell.
         for k in np.flatnonzero(frame.evader_captured):
             c, r = evaders[k], MARKER_PX * px * 1.6
             colour = PALETTE["capture"]
             for sx in (-1.0, 1.0):
-                self._segment(c + (-r, -sx * r), c + (r, sx * r), "marker", colour, LINK_PX + 1)
-            self._polyline(c + r * 1.2 * _circle(24), "marker", colour, LINK_PX)
-        # Discs under the spheres, so that an agent stays visible in a large arena.
+                self.draw.segment(c + (-r, -sx * r), c + (r, sx * r), "marker", colour, LINK_PX + 1)
+            self.draw.polyline(c + r * 1.2 * _circle(24), "marker", colour, LINK_PX)
+        # Discs under the spheres, so that an agent stays visible in a large arena, and a
+        # heading marker along each agent's last move.
         radius = np.maximum(self._radius, AGENT_PX * px)
-        for j, p in enumerate(np.concatenate([pursuers, evaders])):
-            self._disc(p, radius[j], agent_rgba[j])
-
-    # -- scene geoms --------------------------------------------------------------------
-    def _new_geom(self) -> mujoco.MjvGeom | None:
-        scene = self.renderer.scene
-        if scene.ngeom >= scene.maxgeom:
-            return None  # a full scene drops the rest of the overlays, never fails
-        geom = scene.geoms[scene.ngeom]
-        scene.ngeom += 1
-        return geom
-
-    def _segment(self, a, b, layer: str, rgba, width_px: float) -> None:
-        if a[0] == b[0] and a[1] == b[1]:
-            return
-        geom = self._new_geom()
-        if geom is None:
-            return
-        z = _Z[layer]
-        mujoco.mjv_initGeom(
-            geom,
-            mujoco.mjtGeom.mjGEOM_LINE,
-            _ZERO3,
-            _ZERO3,
-            _IDENTITY,
-            np.asarray(rgba, np.float32),
-        )
-        mujoco.mjv_connector(
-            geom,
-            mujoco.mjtGeom.mjGEOM_LINE,
-            width_px,
-            np.array([a[0], a[1], z]),
-            np.array([b[0], b[1], z]),
-        )
-        geom.category = mujoco.mjtCatBit.mjCAT_DECOR
-        geom.specular = 0.0
-
-    def _polyline(self, points: np.ndarray, layer: str, rgba, width_px: float, every: int = 1):
-        for s in range(0, len(points) - 1, every):
-            self._segment(points[s], points[s + 1], layer, rgba, width_px)
-
-    def _square(self, centre: np.ndarray, half: float, rgba) -> None:
-        corners = centre + half * np.array([(-1, -1), (1, -1), (1, 1), (-1, 1), (-1, -1)])
-        self._polyline(corners, "marker", rgba, LINK_PX)
-
-    def _disc(self, centre: np.ndarray, radius: float, rgba) -> None:
-        geom = self._new_geom()
-        if geom is None:
-            return
-        half_height = _Z["marker"]
-        mujoco.mjv_initGeom(
-            geom,
-            mujoco.mjtGeom.mjGEOM_CYLINDER,
-            np.array([radius, radius, half_height]),
-            np.array([centre[0], centre[1], half_height]),
-            _IDENTITY,
-            np.asarray(rgba, np.float32),
-        )
-        geom.size[2] = half_height  # mjv_initGeom gives a cylinder its radius as half-height
-        geom.category = mujoco.mjtCatBit.mjCAT_DECOR
-        geom.specular = 0.0
-
+        centres = np.concatenate([pursuers, evaders])
+        for j, p in enumerate(centres):
+            self.draw.disc(p, radius[j], agent_rgba[j])
+        if history and self.headings:
+            last = history[-1]
+            moved = centres - np.concatenate([last.pursuer_pos, last.evader_pos]) - self._origin
+            in_play = np.concatenate([frame.pursuer_in_play, frame.evader_in_play])
+            for j in np.flatnonzero(in_play):
+                norm = float(np.hypot(*moved[j]))
+                if norm > 1e-9:
+                    ahead = moved[j] / norm * radius[j]
+                    base, tip = centres[j] + 0.7 * ahead, centres[j] + HEADING_REACH * ahead
+                    self.draw.segment(base, tip, "heading", HEADING_RGBA, HEADING_PX)
 
 def render_trace(
     trace: EpisodeTrace, renderer: TraceRenderer, overlays: bool = True
@@ -445,6 +421,7 @@ def render_trace(
             "build a TraceRenderer(trace.config)"
         )
     back = renderer.history_needed
+    renderer.obstacles = list(trace.obstacles)
     for t, frame in enumerate(trace.frames):
         history = trace.frames[max(0, t - back) : t]
         yield renderer.render(frame, history, overlays=overlays)

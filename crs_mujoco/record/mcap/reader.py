@@ -83,16 +83,18 @@ def _trace_from_metrics(entry: dict, messages: list[dict]) -> EpisodeTrace:
         seed_key=int(entry["seed_key"]),
         episode=int(entry["episode"]),
         labels=entry.get("labels") or {},
+        obstacles=entry.get("obstacles") or [],
     )
     regime_code = {name: i for i, name in enumerate(REGIME_NAMES)}
     outcome_code = {name: i for i, name in enumerate(core.OUTCOME_NAMES)}
+    position = np.float64 if trace.config.physical else np.int64
     for m in messages:
         p = [m[n] for n in pursuers]
         e = [m[n] for n in evaders]
         frame = Frame(
             t=int(m["t"]),
-            pursuer_pos=np.array([[a["x"], a["y"]] for a in p], dtype=np.int64),
-            evader_pos=np.array([[a["x"], a["y"]] for a in e], dtype=np.int64),
+            pursuer_pos=np.array([[a["x"], a["y"]] for a in p], dtype=position),
+            evader_pos=np.array([[a["x"], a["y"]] for a in e], dtype=position),
             pursuer_in_play=np.array([a["in_play"] for a in p], dtype=bool),
             evader_in_play=np.array([a["in_play"] for a in e], dtype=bool),
             regime=np.array(
@@ -107,7 +109,7 @@ def _trace_from_metrics(entry: dict, messages: list[dict]) -> EpisodeTrace:
                     ]
                     for a in p
                 ],
-                dtype=np.int64,
+                dtype=position,
             ).reshape(len(p), len(e), 2),
             evader_captured=np.array([a["captured"] for a in e], dtype=bool),
         )

@@ -3,7 +3,9 @@
 `/scene` (`foxglove.SceneUpdate`): the arena outline (walls or exits), agents as
 labelled spheres (their MJCF colours and sizes), trails of the last `trail` positions,
 the `rc` / `rd` rings of each pursuer in play, a pursuer -> evader link coloured by
-sensor regime, the stale perceived position of a delayed link, capture markers.
+sensor regime (a link an obstacle blocks in its own colour, `blocked/<evader>` in the
+metadata), the stale perceived position of a delayed link, capture markers, and the
+episode's obstacles as entities `obstacle/<n>` (cubes and cylinders, physical mode).
 `/tf` (`foxglove.FrameTransforms`): `world` -> each agent. Positions are grid cells,
 used as metres in the `world` frame.
 """
@@ -16,6 +18,8 @@ from collections.abc import Sequence
 
 import numpy as np
 from foxglove_schemas_protobuf.Color_pb2 import Color
+from foxglove_schemas_protobuf.CubePrimitive_pb2 import CubePrimitive
+from foxglove_schemas_protobuf.CylinderPrimitive_pb2 import CylinderPrimitive
 from foxglove_schemas_protobuf.FrameTransform_pb2 import FrameTransform
 from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 from foxglove_schemas_protobuf.LinePrimitive_pb2 import LinePrimitive
@@ -30,6 +34,7 @@ from foxglove_schemas_protobuf.Vector3_pb2 import Vector3
 from google.protobuf.timestamp_pb2 import Timestamp
 
 from crs_mujoco.game.config import EnvConfig
+from crs_mujoco.game.obstacles import segments_blocked
 from crs_mujoco.game.sensor import DELAYED, FRESH, MISSING, REGIME_NAMES
 from crs_mujoco.game.sides import team_ids
 from crs_mujoco.record.style import ARENA_RGBA, PALETTE, REGIME_RGBA
@@ -51,6 +56,10 @@ RD_RING_RGBA = PALETTE["rd_ring"]
 LINK_RGBA = {code: REGIME_RGBA[name] for code, name in enumerate(REGIME_NAMES)}
 """Pursuer -> evader links by sensor regime code (FRESH, DELAYED, MISSING)."""
 CAPTURE_RGBA = PALETTE["capture"]
+BLOCKED_RGBA = PALETTE["blocked"]
+OBSTACLE_RGBA = PALETTE["obstacle"]
+OBSTACLE_HEIGHT = 1.0
+"""Height (metres) obstacles are drawn with."""
 FADED_ALPHA = 0.25
 """Alpha of an agent out of play."""
 
@@ -236,6 +245,29 @@ def _set_line(line: LinePrimitive, a, b) -> None:
     _move(line.points[1], b)
 
 
+def obstacle_entities(obstacles: Sequence[dict], now: Timestamp) -> list[SceneEntity]:
+    """One entity per obstacle: a cube for a box, a cylinder for a disc."""
+    out = []
+    for n, o in enumerate(obstacles):
+        entity = SceneEntity(frame_id=WORLD, id=f"obstacle/{n}", timestamp=now)
+        entity.metadata.add(key="shape", value=o["shape"])
+        pose = _pose(o["center"], OBSTACLE_HEIGHT / 2)
+        if o["shape"] == "box":
+            hx, hy = o["half_size"]
+            size = Vector3(x=2 * hx, y=2 * hy, z=OBSTACLE_HEIGHT)
+            entity.cubes.append(CubePrimitive(pose=pose, size=size, color=_color(OBSTACLE_RGBA)))
+        else:
+            d = 2 * o["radius"]
+            size = Vector3(x=d, y=d, z=OBSTACLE_HEIGHT)
+            entity.cylinders.append(
+                CylinderPrimitive(
+                    pose=pose, size=size, bottom_scale=1.0, top_scale=1.0, color=_color(OBSTACLE_RGBA)
+                )
+            )
+        out.append(entity)
+    return out
+
+
 def scene_update(
     trace: EpisodeTrace, t: int, time_ns: int, trail: int, trails: dict | None = None
 ) -> SceneUpdate:
@@ -255,6 +287,12 @@ def scene_update(
         return entity
 
     add(parts.arena)
+    entities.extend(obstacle_entities(trace.obstacles, now))
+    blocked = None
+    if trace.obstacles and cfg.occlusion == "block":
+        blocked = segments_blocked(
+            frame.pursuer_pos[:, None], frame.evader_pos[None], trace.obstacles
+        )
     lo = max(0, t - trail)
     for role, ids, pos, in_play in (
         ("pursuer", parts.pursuers, frame.pursuer_pos, frame.pursuer_in_play),
@@ -284,6 +322,10 @@ def scene_update(
             link.CopyFrom(parts.link[regime])
             _set_line(link, centre, frame.evader_pos[k])
             sensor.metadata.add(key=f"regime/{evader}", value=REGIME_NAMES[regime])
+            if blocked is not None:
+                sensor.metadata.add(key=f"blocked/{evader}", value=str(bool(blocked[i, k])).lower())
+                if blocked[i, k]:
+                    link.color.CopyFrom(_color(BLOCKED_RGBA))
             if regime == DELAYED:
                 stale = frame.perceived_pos[i, k]
                 marker = sensor.spheres.add()

@@ -34,8 +34,10 @@ def _reward_block(step: Step | None, side: SideSpec, j: int) -> dict:
 
 
 def metrics(trace: EpisodeTrace, t: int, index: int) -> dict:
-    """The `/metrics` message of frame t (JSON object; see `metrics_schema`)."""
+    """The `/metrics` message of frame t (JSON object; see `metrics_schema`): positions
+    are integer cells, or float metres in the physical mode."""
     frame = trace.frames[t]
+    coord = float if trace.config.physical else int
     step = trace.steps[t - 1] if t > 0 else None
     pursuers, evaders = team_ids(trace.config)
     d = np.sqrt(((frame.pursuer_pos[:, None, :] - frame.evader_pos[None, :, :]) ** 2).sum(-1))
@@ -49,8 +51,8 @@ def metrics(trace: EpisodeTrace, t: int, index: int) -> dict:
         in_play = getattr(frame, side.key("in_play"))
         for j, name in enumerate(side.agent_ids(trace.config)):
             agent: dict[str, Any] = {
-                "x": int(pos[j][0]),
-                "y": int(pos[j][1]),
+                "x": coord(pos[j][0]),
+                "y": coord(pos[j][1]),
                 "in_play": bool(in_play[j]),
                 "action": None,
                 "mask": None,
@@ -66,8 +68,8 @@ def metrics(trace: EpisodeTrace, t: int, index: int) -> dict:
                     ev: {
                         "distance": float(d[j, k]),
                         "regime": REGIME_NAMES[int(frame.regime[j, k])],
-                        "perceived_x": int(frame.perceived_pos[j, k, 0]),
-                        "perceived_y": int(frame.perceived_pos[j, k, 1]),
+                        "perceived_x": coord(frame.perceived_pos[j, k, 0]),
+                        "perceived_y": coord(frame.perceived_pos[j, k, 1]),
                     }
                     for k, ev in enumerate(evaders)
                 }
@@ -84,6 +86,7 @@ def metrics_schema(config: EnvConfig) -> dict:
     """JSON Schema of the `/metrics` messages for the config's team sizes."""
     pursuers, evaders = team_ids(config)
     number, integer, boolean = {"type": "number"}, {"type": "integer"}, {"type": "boolean"}
+    position = number if config.physical else integer
     reward = {
         "type": "object",
         "properties": {"total": number, **{n.split("/")[1]: number for n in TERMS}},
@@ -93,8 +96,8 @@ def metrics_schema(config: EnvConfig) -> dict:
         return {
             "type": "object",
             "properties": {
-                "x": integer,
-                "y": integer,
+                "x": position,
+                "y": position,
                 "in_play": boolean,
                 "action": {"type": ["integer", "null"]},
                 "mask": {"type": ["array", "null"], "items": integer},
@@ -109,8 +112,8 @@ def metrics_schema(config: EnvConfig) -> dict:
         "properties": {
             "distance": number,
             "regime": {"type": "string", "enum": list(REGIME_NAMES)},
-            "perceived_x": integer,
-            "perceived_y": integer,
+            "perceived_x": position,
+            "perceived_y": position,
         },
     }
     return {

@@ -82,6 +82,9 @@ def _verify_episode(
     check = _Checker(i, found)
     names = sum(team_ids(trace.config), [])
     env.reset_streams([trace.seed_entropy], [trace.seed_key], [trace.episode])
+    if env.obstacles(0) != trace.obstacles:
+        found.append(Divergence(i, 0, "obstacles", trace.obstacles, env.obstacles(0)))
+        return
     _verify_frame(check, 0, trace.frames[0], env.state, env.obs.perception.regime[0], tf, names)
     for step, frame in zip(trace.steps, trace.frames[1:]):
         if len(found) >= limit:

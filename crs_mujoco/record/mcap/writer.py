@@ -164,6 +164,7 @@ class LogWriter:
             "end_time_ns": end,
             "period_ns": period_ns,
             "config": trace.config.to_dict(),
+            "obstacles": trace.obstacles,
         }
         self.episodes.append(entry)
         self._writer.add_metadata(EPISODE_META, _json_meta(entry))
