@@ -10,8 +10,15 @@ machine drifts from minute to minute):
 3. The peer, PettingZoo SISL `pursuit_v6.parallel_env` (PettingZoo 1.28 retired
    `pursuit_v5`) on a 100 x 100 grid with 2 pursuers and 1 evader, uniform random moves,
    reset whenever `env.agents` is empty.
-4. Memory of a fresh subprocess that builds `BatchedPursuit(EnvConfig(tau=10), 1024)`,
-   resets it and runs 200 steps (VmRSS and peak VmHWM from /proc/self/status).
+4. The physical mode (docs/rules.md: Physical mode): `BatchedPursuit` at 1024 envs of
+   `EnvConfig(dynamics="physical", boundary="wall")` (20 substeps a control step, the
+   default), without obstacles and with `obstacles="random:4"` (4 boxes an arena, line
+   of sight cast every step), uniform random moves.
+5. The physics peer, VMAS `simple_tag` (2 adversaries, 1 good agent, 2 landmarks, 1024
+   envs, CPU, one torch thread, uniform random continuous actions; `physics_peer.py`).
+6. Memory of a fresh subprocess that builds `BatchedPursuit(EnvConfig(tau=10), 1024)`,
+   resets it and runs 200 steps (VmRSS and peak VmHWM from /proc/self/status), and the
+   same for the physical mode with `random:4` obstacles.
 
 Each timed benchmark is warmed up, then timed over a fixed number of steps; the
 repeats are interleaved (repeat r of every benchmark runs before repeat r + 1 of any),
@@ -33,6 +40,7 @@ from typing import Any
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from bench_common import base_machine_info, emit, fmt_rate, profile_top, set_gl, verdict  # noqa: E402
+from physics_peer import make_vmas  # noqa: E402
 
 BATCHED_SIZES = (1, 64, 1024)
 """num_envs of the BatchedPursuit benchmarks."""
@@ -42,6 +50,9 @@ FULL_STEPS = {
     "batched_1024": 500,
     "pursuit_env": 8000,
     "sisl": 8000,
+    "physical_1024": 40,
+    "physical_obstacles_1024": 40,
+    "vmas_1024": 200,
 }
 """Timed steps per repeat (about 3 s each on a 2-core machine)."""
 FULL_REPEATS = 5
@@ -59,6 +70,11 @@ TARGET_PURSUIT_ENV_RATIO = 3.0
 SISL, measured side by side in one run."""
 TARGET_MEMORY_MB = 200.0
 """Resident set size allowed for 1024 envs with tau <= 10."""
+TARGET_PHYSICAL_RATIO = 1.0
+"""The physical mode at 1024 envs, with and without obstacles, must step at least as
+fast as VMAS simple_tag at 1024 envs, measured side by side in one run."""
+PHYSICAL = {"physical_1024": {}, "physical_obstacles_1024": {"obstacles": "random:4"}}
+"""The physical-mode benchmarks: EnvConfig knobs on top of dynamics='physical' and walls."""
 
 MEMORY_PROBE_ENVS = 1024
 MEMORY_PROBE_TAU = 10
@@ -134,13 +150,23 @@ class Bench:
 
 
 # -- benchmarks -----------------------------------------------------------------------
-def make_batched(num_envs: int, steps: int, warmup_steps: int, seed: int) -> Bench:
+def physical_config(key: str):
+    from crs_mujoco import EnvConfig
+
+    return EnvConfig(dynamics="physical", boundary="wall", **PHYSICAL[key])
+
+
+def make_batched(
+    num_envs: int, steps: int, warmup_steps: int, seed: int, physical: str | None = None
+) -> Bench:
+    """BatchedPursuit of EnvConfig() or, with `physical` (a key of PHYSICAL), of that
+    physical-mode config."""
     import numpy as np
 
     from crs_mujoco import BatchedPursuit, EnvConfig
     from crs_mujoco.game.moves import N_EVADER_MOVES, N_PURSUER_MOVES
 
-    cfg = EnvConfig()
+    cfg = EnvConfig() if physical is None else physical_config(physical)
     t0 = time.perf_counter()
     env = BatchedPursuit(cfg, num_envs)
     build_s = time.perf_counter() - t0
@@ -157,9 +183,10 @@ def make_batched(num_envs: int, steps: int, warmup_steps: int, seed: int) -> Ben
             step(pa[s], ea[s])
         return time.perf_counter() - t
 
+    what = "" if physical is None else f", physical, obstacles={cfg.obstacles}"
     return Bench(
-        key=f"batched_{num_envs}",
-        name=f"BatchedPursuit ({num_envs} env{'s' if num_envs > 1 else ''})",
+        key=physical or f"batched_{num_envs}",
+        name=f"BatchedPursuit ({num_envs} env{'s' if num_envs > 1 else ''}{what})",
         num_envs=num_envs,
         steps=steps,
         run=lambda: advance(steps),
@@ -213,11 +240,20 @@ def make_sisl(steps: int, warmup_steps: int, seed: int) -> Bench:
     return Bench("sisl", "SISL pursuit_v6 (peer, 1 env)", 1, steps, run, warmup, build_s)
 
 
+def make_vmas_bench(steps: int, warmup_steps: int, seed: int) -> Bench:
+    peer = make_vmas(1024, steps, warmup_steps, seed)
+    name = f"VMAS {peer['version']} simple_tag (peer, 1024 envs, 1 thread)"
+    return Bench("vmas_1024", name, 1024, steps, peer["run"], peer["warmup"], peer["build_s"])
+
+
 # -- memory ---------------------------------------------------------------------------
-def memory_probe() -> dict[str, Any]:
-    """Run in a fresh process: build 1024 envs (tau=10), reset, 200 steps; RSS figures in MB."""
+def memory_probe(physical: str | None = None) -> dict[str, Any]:
+    """Run in a fresh process: build 1024 envs (tau=10, or the physical config of
+    `physical`), reset, 200 steps (50 physical); RSS figures in MB."""
     set_gl()
     out: dict[str, Any] = {"start": proc_status_mb()}
+    import dataclasses
+
     import numpy as np
 
     from crs_mujoco import BatchedPursuit, EnvConfig
@@ -225,6 +261,10 @@ def memory_probe() -> dict[str, Any]:
 
     out["after_import"] = proc_status_mb()
     cfg = EnvConfig(tau=MEMORY_PROBE_TAU)
+    steps = MEMORY_PROBE_STEPS
+    if physical is not None:
+        cfg = dataclasses.replace(physical_config(physical), tau=MEMORY_PROBE_TAU)
+        steps = MEMORY_PROBE_STEPS // 4
     t0 = time.perf_counter()
     env = BatchedPursuit(cfg, MEMORY_PROBE_ENVS)
     out["build_s"] = time.perf_counter() - t0
@@ -233,18 +273,18 @@ def memory_probe() -> dict[str, Any]:
     rng = np.random.default_rng(0)
     shape_p = (MEMORY_PROBE_ENVS, cfg.n_pursuers)
     shape_e = (MEMORY_PROBE_ENVS, cfg.n_evaders)
-    for _ in range(MEMORY_PROBE_STEPS):
+    for _ in range(steps):
         env.step(
             rng.integers(0, N_PURSUER_MOVES, shape_p), rng.integers(0, N_EVADER_MOVES, shape_e)
         )
     out["after_steps"] = proc_status_mb()
-    out.update(num_envs=MEMORY_PROBE_ENVS, tau=MEMORY_PROBE_TAU, steps=MEMORY_PROBE_STEPS)
+    out.update(num_envs=MEMORY_PROBE_ENVS, tau=MEMORY_PROBE_TAU, steps=steps, physical=physical)
     return out
 
 
-def run_memory_probe() -> dict[str, Any]:
+def run_memory_probe(physical: str | None = None) -> dict[str, Any]:
     """The memory probe in a subprocess, so that this process's allocations don't count."""
-    cmd = [sys.executable, os.path.abspath(__file__), "--memory-probe"]
+    cmd = [sys.executable, os.path.abspath(__file__), "--memory-probe", physical or "grid"]
     env = dict(os.environ)
     env.setdefault("MUJOCO_GL", "egl")
     try:
@@ -308,6 +348,38 @@ def evaluate(results: dict[str, Any], memory: dict[str, Any]) -> list[dict[str, 
     return targets
 
 
+def evaluate_physical(results: dict[str, Any], memory: dict[str, Any] | None) -> list[dict]:
+    """The physical mode's targets against VMAS (SKIP where either was not measured)."""
+    med = {k: v["median_env_steps_per_s"] for k, v in results.items()}
+    vmas = med.get("vmas_1024")
+    out = []
+    for key in PHYSICAL:
+        rate = med.get(key)
+        measured = (
+            f"{fmt_rate(rate)} vs {fmt_rate(vmas)} env-steps/s ({rate / vmas:.2f}x)"
+            if rate and vmas
+            else "not measured"
+        )
+        out.append(
+            {
+                "target": f"{results[key]['name'] if key in results else key} >= "
+                f"{TARGET_PHYSICAL_RATIO:g}x VMAS simple_tag (side by side)",
+                "measured": measured,
+                "result": verdict(None if not (rate and vmas) else rate >= TARGET_PHYSICAL_RATIO * vmas),
+            }
+        )
+    if memory and "after_steps" in memory:
+        out.append(
+            {
+                "target": "(info) RSS of 1024 physical envs with random:4 obstacles",
+                "measured": f"{memory['after_steps']['VmRSS']:.0f} MB (peak "
+                f"{memory['after_steps']['VmHWM']:.0f} MB, build {memory['build_s']:.1f} s)",
+                "result": "info",
+            }
+        )
+    return out
+
+
 def report(report_data: dict[str, Any]) -> str:
     m = report_data["machine"]
     lines = [
@@ -339,6 +411,8 @@ def report(report_data: dict[str, Any]) -> str:
         )
     if report_data.get("sisl_skipped"):
         lines += ["", f"SISL peer SKIPPED: {report_data['sisl_skipped']}"]
+    if report_data.get("vmas_skipped"):
+        lines += ["", f"VMAS peer SKIPPED: {report_data['vmas_skipped']}"]
     lines.append("")
     build_1024 = results.get("batched_1024", {}).get("build_s")
     if build_1024 is not None:
@@ -396,7 +470,8 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         action="store_true",
         help="also cProfile BatchedPursuit.step at 1024 envs and PursuitEnv.step",
     )
-    p.add_argument("--memory-probe", action="store_true", help=argparse.SUPPRESS)
+    p.add_argument("--no-physical", action="store_true", help="skip the physical mode and VMAS")
+    p.add_argument("--memory-probe", choices=["grid", *PHYSICAL], help=argparse.SUPPRESS)
     return p.parse_args(argv)
 
 
@@ -405,7 +480,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     args = parse_args(argv)
     set_gl()
     if args.memory_probe:
-        result = memory_probe()
+        result = memory_probe(None if args.memory_probe == "grid" else args.memory_probe)
         print(json.dumps(result), flush=True)
         return result
 
@@ -444,6 +519,20 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
             )
             print(f"SISL peer SKIPPED: {sisl_skipped}", flush=True)
 
+    vmas_skipped = None
+    if args.no_physical:
+        vmas_skipped = "--no-physical given"
+    else:
+        for key in PHYSICAL:
+            print(f"building BatchedPursuit(1024, {key}) ...", flush=True)
+            benches.append(make_batched(1024, steps[key], warm(key) // 10, args.seed, key))
+        print("building VMAS simple_tag ...", flush=True)
+        try:
+            benches.append(make_vmas_bench(steps["vmas_1024"], warm("vmas_1024"), args.seed))
+        except ImportError as exc:
+            vmas_skipped = f"{exc} (install it with `pip install -e \".[bench]\"`)"
+            print(f"VMAS peer SKIPPED: {vmas_skipped}", flush=True)
+
     for b in benches:
         b.warmup()
     for r in range(repeats):
@@ -456,6 +545,10 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
 
     print("memory probe (subprocess) ...", flush=True)
     memory = run_memory_probe()
+    memory_physical = None
+    if not args.no_physical:
+        print("memory probe, physical mode with obstacles (subprocess) ...", flush=True)
+        memory_physical = run_memory_probe("physical_obstacles_1024")
 
     profile = profile_env = None
     if args.profile:
@@ -475,11 +568,13 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
         "results": results,
         "build_s_1024": results["batched_1024"]["build_s"],
         "memory": memory,
+        "memory_physical": memory_physical,
+        "vmas_skipped": vmas_skipped,
         "profile": profile,
         "profile_pursuit_env": profile_env,
         "main_process_mb": proc_status_mb(),
     }
-    data["targets"] = evaluate(results, memory)
+    data["targets"] = evaluate(results, memory) + evaluate_physical(results, memory_physical)
     return emit(data, report(data), args.json)
 
 

@@ -32,12 +32,19 @@ def moves(env, pursuers, evaders):
     return np.array([pursuers] * env.num_envs), np.array([evaders] * env.num_envs)
 
 
+@pytest.mark.parametrize("substeps", [6, 20])
 @pytest.mark.parametrize("offset, caught", [(0.0, True), (0.49, True), (0.51, False)])
-def test_capture_counts_crossing_paths_within_capture_radius_at_a_substep(offset, caught):
+def test_capture_counts_crossing_paths_within_capture_radius_at_a_substep(
+    offset, caught, substeps
+):
     """Head on at 2 m/s each, 3 m apart: after the step the two have crossed (1 m apart
     again, pursuer east of the evader), so only the substeps see them meet; the pair's
-    closest approach is their lateral offset."""
-    cfg = replace(WALLED, agent_contacts=False, capture_radius=0.5, **STIFF)
+    closest approach is their lateral offset. With 6 substeps no substep ends nearer
+    than 1/3 m along the track (0.59 m from each other at offset 0.49): the closest
+    approach between substeps catches them all the same."""
+    cfg = replace(
+        WALLED, agent_contacts=False, capture_radius=0.5, physics_substeps=substeps, **STIFF
+    )
     env = started(cfg, [[20, 50], [80, 80]], [[23, 50 + offset]])
     out = env.step(*moves(env, [EAST, HOVER], [WEST]))
     pos = out.info["pursuer_pos"][0, 0], out.info["evader_pos"][0, 0]
@@ -45,6 +52,18 @@ def test_capture_counts_crossing_paths_within_capture_radius_at_a_substep(offset
     assert bool(out.info["captured"][0, 0]) is caught
     assert out.info["pursuer_terms"]["reward/capture"][0, 0] == (100.0 if caught else 0.0)
     assert bool(out.info["success"][0]) is caught
+
+
+def test_closest_approach_against_dense_sampling():
+    from crs_mujoco.sim.physical import closest_approach
+
+    rng = np.random.default_rng(3)
+    before, after = rng.normal(0, 2, (500, 2)), rng.normal(0, 2, (500, 2))
+    s = np.linspace(0, 1, 20001)[:, None, None]
+    dense = np.sqrt(((before + s * (after - before)) ** 2).sum(-1)).min(0)
+    got = closest_approach(before, after)
+    assert (got <= dense + 1e-12).all() and np.allclose(got, dense, atol=1e-6)
+    assert closest_approach(np.array([1.0, 1.0]), np.array([1.0, 1.0])) == np.sqrt(2)
 
 
 def test_the_grid_rule_would_not_capture_the_crossing_pair():

@@ -19,13 +19,14 @@ inside the arena are ever listed. Memory and time grow with the arena, not the r
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
 
 from crs_mujoco.game.bands import band_runs, expand_runs, runs_within
 from crs_mujoco.game.config import EnvConfig
-from crs_mujoco.game.obstacles import point_clearance
+from crs_mujoco.game.obstacles import bounds, point_clearance
 
 MAX_DRAWS = 1000
 """Whole-configuration redraws before the sampler gives up with a clear error."""
@@ -43,10 +44,19 @@ def excluded_cells(
     obstacles: Sequence[dict], arena_size: tuple[int, int], radius: float
 ) -> np.ndarray:
     """(L + 1, W + 1) bool: lattice cells (x, y) where a disc of `radius` would overlap
-    an obstacle (clearance <= radius: touching counts)."""
+    an obstacle (clearance <= radius: touching counts). Only the cells within `radius`
+    of an obstacle's bounding box are tested (the others are farther from it)."""
     L, W = arena_size
-    cells = np.stack(np.meshgrid(np.arange(L + 1), np.arange(W + 1), indexing="ij"), -1)
-    return point_clearance(cells, obstacles) <= radius
+    out = np.zeros((L + 1, W + 1), dtype=bool)
+    for o in obstacles:
+        x0, y0, x1, y1 = bounds(o)
+        xs = np.arange(max(0, math.ceil(x0 - radius)), min(L, math.floor(x1 + radius)) + 1)
+        ys = np.arange(max(0, math.ceil(y0 - radius)), min(W, math.floor(y1 + radius)) + 1)
+        if len(xs) and len(ys):
+            cells = np.stack(np.meshgrid(xs, ys, indexing="ij"), -1)
+            near = point_clearance(cells, [o]) <= radius
+            out[xs[0] : xs[-1] + 1, ys[0] : ys[-1] + 1] |= near
+    return out
 
 
 TRIES = 8

@@ -307,7 +307,8 @@ class BatchedPursuit:
                 pursuers[rows], evaders[rows] = p, e
         sight = None
         if self.physical:
-            self.physics.place(envs, np.concatenate([pursuers, evaders], 1).astype(np.float64))
+            both = np.concatenate([pursuers, evaders], 1).astype(np.float64)
+            self.physics.place(envs, both, forward=False)
             sight = self.physics.sight(envs)
         return core.initial_state(self.params.take(envs), pursuers, evaders, keys, sight)
 

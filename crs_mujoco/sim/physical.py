@@ -45,12 +45,24 @@ from crs_mujoco.game.params import Params, as_params
 from crs_mujoco.sim.physics import (
     OBSTACLE_HEIGHT,
     TILE_BLOCK,
-    TOP_CAMERA,
     agent_names,
     build_model,
     tile_origins,
 )
 from crs_mujoco.sim.sight import SightModels, place_geom
+
+
+def closest_approach(before: np.ndarray, after: np.ndarray) -> np.ndarray:
+    """(...) the smallest length of r(s) = before + s (after - before) for s in [0, 1]:
+    how close two bodies moving in straight lines came, from their offsets (..., 2) at
+    the start and the end of a substep."""
+    move = after - before
+    length2 = (move * move).sum(-1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        s = np.clip(-(before * move).sum(-1) / length2, 0.0, 1.0)
+    s = np.where(length2 > 0, s, 0.0)
+    nearest = before + s[..., None] * move
+    return np.sqrt((nearest * nearest).sum(-1))
 
 
 class PhysicalArenas:
@@ -133,7 +145,7 @@ class PhysicalArenas:
         self._conaffinity = self.model.geom_conaffinity[self._geom_of_agent].copy()
         self._frozen = np.zeros((num_envs, n), dtype=bool)
         """Agents out of play: held still, out of every contact."""
-        self.origins = tile_origins(num_envs, config.arena_size)
+        self.origins = tile_origins(num_envs, config.arena_size, row=True)
         self._shapes = [o["shape"] for o in template]
         self._obstacles: list[list[dict]] = [[] for _ in range(num_envs)]
         self._geoms = np.array(
@@ -167,9 +179,8 @@ class PhysicalArenas:
             )
         for geom, o in zip(self._geoms[env], items):
             x, y = np.asarray(o["center"]) + self.origins[env]
-            place_geom(
-                self.model, geom, {**o, "center": [x, y]}, 0.0, OBSTACLE_HEIGHT, OBSTACLE_HEIGHT
-            )
+            self.model.body_pos[self.model.geom_bodyid[geom]] = (x, y, OBSTACLE_HEIGHT)
+            place_geom(self.model, geom, {**o, "center": [0.0, 0.0]}, 0.0, 0.0, OBSTACLE_HEIGHT)
         self._sight.set(env, items)
         self._obstacles[env] = items
         if forward:
@@ -195,14 +206,17 @@ class PhysicalArenas:
         """Place every agent at rest at `positions` (B, N, 2) metres, all in play."""
         self.place(np.arange(self.num_envs), positions)
 
-    def place(self, envs: np.ndarray, positions: np.ndarray) -> None:
+    def place(self, envs: np.ndarray, positions: np.ndarray, forward: bool = True) -> None:
         """Start the envs `envs` afresh: their agents at rest at `positions` (E, N, 2)
-        metres, all in play (in contacts again)."""
+        metres, all in play (in contacts again). `forward=False` leaves MuJoCo's derived
+        quantities (poses, contacts) to the next step's own pass (ray casts and `step`
+        read `qpos` itself), which saves a whole-model `mj_forward` per reset."""
         envs = np.asarray(envs, dtype=np.int64)
         self.qpos[envs] = positions
         self.qvel[envs] = 0.0
         self._set_frozen(envs, np.zeros((len(envs), self.config.n_agents), dtype=bool))
-        mujoco.mj_forward(self.model, self.data)
+        if forward:
+            mujoco.mj_forward(self.model, self.data)
 
     def freeze(self, out_of_play: np.ndarray) -> None:
         """Hold the agents where `out_of_play` (B, N) holds still and out of contacts
@@ -221,10 +235,6 @@ class PhysicalArenas:
     def update_kinematics(self) -> None:
         """Recompute body poses from qpos (for rendering)."""
         mujoco.mj_kinematics(self.model, self.data)
-
-    def camera_name(self, env: int) -> str:
-        """Name of env `env`'s top-down camera in the tiled model."""
-        return f"block_{env // TILE_BLOCK}/env_{env}/{TOP_CAMERA}"
 
     def world_origin(self) -> np.ndarray:
         """(B, 2) world position of each env's lattice origin (metres)."""
@@ -264,7 +274,10 @@ class PhysicalArenas:
         agents out of play (`freeze`) hold still whatever their moves.
 
         Returns (positions (B, N, 2) float64 metres, the smallest pursuer-evader centre
-        distance over the substeps (B, NP, NE), wall contact during the step (B, N) bool).
+        distance over the step (B, NP, NE), wall contact during the step (B, N) bool).
+        The smallest distance is exact for the substeps' straight moves: each pair's
+        closest approach between consecutive substeps (`closest_approach`), so a pair
+        that crosses between two substeps is not missed whatever their number.
         """
         target = np.asarray(moves, dtype=np.float64) / self.period_s
         frozen = self._frozen
@@ -274,13 +287,15 @@ class PhysicalArenas:
         n, p = self.config.n_agents, self.n_pursuers
         closest = np.full((self.num_envs, p, n - p), np.inf)
         touched = np.zeros(self.num_envs * n, dtype=bool)
+        pos = self.qpos
+        before = pos[:, :p, None] - pos[:, None, p:]  # (B, NP, NE, 2) pursuer - evader
         for _ in range(self.substeps):
             force = np.clip(self.kv * (target - self.qvel), -self.max_force, self.max_force)
             self.ctrl[...] = force / self.max_force
             mujoco.mj_step(self.model, self.data)
-            pos = self.qpos
-            gap = np.sqrt(((pos[:, :p, None] - pos[:, None, p:]) ** 2).sum(-1))
-            np.minimum(closest, gap, out=closest)
+            after = pos[:, :p, None] - pos[:, None, p:]
+            np.minimum(closest, closest_approach(before, after), out=closest)
+            before = after
             touched |= self._wall_contacts()
         return self.qpos.copy(), closest, touched.reshape(self.num_envs, n)
 

@@ -118,6 +118,11 @@ def compose_env_mjcf(config: EnvConfig):
         else:
             wall.size = [thick, W / 2 + 2 * thick, height]
         wall.pos = [mid[0] + outward[0] * thick, mid[1] + outward[1] * thick, height]
+        if config.physical:  # on a static body of its own (STATIC_BODIES)
+            size, pos, dclass = list(wall.size), list(wall.pos), wall.dclass
+            wall.remove()
+            body = arena.worldbody.add("body", name=f"{STATIC_PREFIX}wall_{side}", pos=pos)
+            body.add("geom", name=f"wall_{side}", dclass=dclass, size=size)
 
     camera = arena.find("camera", "top")
     camera.pos = [centre[0], centre[1], camera.pos[2] + shape.extent]
@@ -133,6 +138,13 @@ def compose_env_mjcf(config: EnvConfig):
 
 TOP_CAMERA = "top"
 """Name of the arena's top-down camera (models/arena.xml)."""
+STATIC_PREFIX = "static_"
+"""Physical mode: every wall and obstacle geom sits on a body of its own (`static_<geom
+name>`, no joints, so fixed). MuJoCo's broad phase pairs bodies by their bounding
+boxes: on the world body, whose box spans every tiled arena, the walls would be paired
+with every agent of every arena and sorted out geom by geom in the mid phase; on bodies
+of their own, an agent meets only the walls and obstacles near it
+(`benchmarks/physics_layout.py`)."""
 CAMERA_MARGIN = 1.06
 """The top camera frames the arena's longer side times this."""
 MJCF_FOVY_MAX = 179.99
@@ -241,9 +253,13 @@ def env_xml(config: EnvConfig) -> str:
     return spec.to_xml()
 
 
-def tile_origins(num_envs: int, arena_size: tuple[int, int]) -> np.ndarray:
-    """World position (metres) of each env's lattice origin. Returns (B, 2) float64."""
-    cols = math.ceil(math.sqrt(num_envs))
+def tile_origins(num_envs: int, arena_size: tuple[int, int], row: bool = False) -> np.ndarray:
+    """World position (metres) of each env's lattice origin. Returns (B, 2) float64.
+
+    Arenas are tiled in a square, or with `row` in one row along x (the physical mode:
+    MuJoCo's broad phase sweeps along one axis, and only a row keeps the bodies of
+    different arenas apart along it; measured in `benchmarks/physics_layout.py`)."""
+    cols = num_envs if row else math.ceil(math.sqrt(num_envs))
     pitch = np.asarray(arena_size, dtype=np.float64) + ARENA_GAP_CELLS
     b = np.arange(num_envs)
     return np.stack([(b % cols) * pitch[0], (b // cols) * pitch[1]], -1)
@@ -255,23 +271,43 @@ OBSTACLE_HEIGHT = 0.5
 
 def add_obstacle_geoms(spec: mujoco.MjSpec, obstacles) -> None:
     """Give an arena's spec a contact geom `obstacle_{i}` per obstacle dict
-    (`game/obstacles.py`): a box, or a cylinder for a disc."""
+    (`game/obstacles.py`): a box, or a cylinder for a disc, each on a static body of its
+    own (`STATIC_PREFIX`), placed at the body's origin (`PhysicalArenas.set_obstacles`
+    moves the body)."""
     for i, o in enumerate(obstacles):
         x, y = o["center"]
         if o["shape"] == "box":
             kind, size = mujoco.mjtGeom.mjGEOM_BOX, [*o["half_size"], OBSTACLE_HEIGHT]
         else:
             kind, size = mujoco.mjtGeom.mjGEOM_CYLINDER, [o["radius"], OBSTACLE_HEIGHT, 0]
-        spec.worldbody.add_geom(
+        body = spec.worldbody.add_body(
+            name=f"{STATIC_PREFIX}obstacle_{i}", pos=[x, y, OBSTACLE_HEIGHT]
+        )
+        body.add_geom(
             name=f"obstacle_{i}",
             type=kind,
             size=size,
-            pos=[x, y, OBSTACLE_HEIGHT],
+            pos=[0.0, 0.0, 0.0],
             group=2,
             contype=1,
             conaffinity=1,
             rgba=[0.35, 0.33, 0.3, 1],
         )
+
+
+DRAWING_ONLY = ("floor", "boundary_south", "boundary_north", "boundary_west", "boundary_east")
+"""The geoms of `models/arena.xml` that are only drawn (no contacts)."""
+
+
+def _strip_drawing(spec: mujoco.MjSpec) -> None:
+    """Drop what only the videos draw (the floor, the boundary lines, the camera and the
+    light) from an arena stepped by the physical mode: every mj_step would compute their
+    poses for nothing (the videos compose an arena of their own)."""
+    for name in DRAWING_ONLY:
+        spec.delete(spec.geom(name))
+    spec.delete(spec.camera(TOP_CAMERA))
+    for light in list(spec.lights):
+        spec.delete(light)
 
 
 def build_model(
@@ -294,12 +330,14 @@ def build_model(
         key = (cfg.arena_size, cfg.n_pursuers, cfg.n_evaders, cfg.boundary)
         if key not in children:
             children[key] = env_spec(cfg)
+            if physical:
+                _strip_drawing(children[key])
             if obstacles:
                 add_obstacle_geoms(children[key], obstacles)
         return children[key]
 
     child = child_of(0)
-    origins = tile_origins(num_envs, config.arena_size)
+    origins = tile_origins(num_envs, config.arena_size, row=physical)
     world = mujoco.MjSpec.from_string(env_xml_header(child))
     for start in range(0, num_envs, TILE_BLOCK):
         block = mujoco.MjSpec.from_string(env_xml_header(child))

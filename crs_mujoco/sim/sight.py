@@ -13,7 +13,11 @@ a ray that only touches a geom's face may or may not be reported as a hit; a seg
 passing within `SIGHT_MARGIN` of an obstacle's boundary, inside it, is read as clear.
 The tests compare both on random maps and at the edges.
 
-Rays from one pursuer to all its evaders go out in one `mj_multiRay` call.
+Rays from one pursuer to all its evaders go out in one `mj_multiRay` call. Before any
+ray is cast, a batched bounding-box test over every env at once (`SightModels.blocked`)
+finds the links whose segment's box overlaps some obstacle's box: a segment can only
+cross an obstacle whose box its own box meets, so only those links are cast, and the
+rest are clear without a ray (the answer is the ray casts' all the same).
 """
 
 from __future__ import annotations
@@ -23,6 +27,8 @@ from collections.abc import Sequence
 
 import mujoco
 import numpy as np
+
+from crs_mujoco.game.obstacles import bounds
 
 SIGHT_GROUP = 4
 """The geom group of the sight geoms (rendering shows groups 0-2 by default)."""
@@ -76,6 +82,8 @@ class SightModels:
         base = sight_model(template)
         self.models = [base] + [copy.copy(base) for _ in range(len(per_env) - 1)]
         self.datas = [mujoco.MjData(m) for m in self.models]
+        self.boxes = np.zeros((len(per_env), len(template), 4))
+        """(B, K, 4): each env's obstacles' bounding boxes (x0, y0, x1, y1)."""
         for env, items in enumerate(per_env):
             self.set(env, items)
 
@@ -84,6 +92,7 @@ class SightModels:
         model = self.models[env]
         for g, o in enumerate(obstacles):
             place_geom(model, g, o, SIGHT_MARGIN, 0.0, SIGHT_HEIGHT)
+            self.boxes[env, g] = bounds(o)
         mujoco.mj_kinematics(model, self.datas[env])
 
     def blocked(
@@ -95,9 +104,16 @@ class SightModels:
         out = np.zeros((B, P, E), dtype=bool)
         if not self.shapes:
             return out
-        envs = range(B) if envs is None else envs
-        for g, env in enumerate(envs):
-            out[g] = rays_blocked(self.models[env], self.datas[env], a[g], b[g])
+        envs = np.arange(B) if envs is None else np.asarray(envs, dtype=np.int64)
+        ends = np.broadcast_arrays(a[:, :, None], b[:, None])  # (B, P, E, 2) each
+        lo, hi = np.minimum(*ends)[..., None, :], np.maximum(*ends)[..., None, :]
+        box = self.boxes[envs][:, None, None]  # (B, 1, 1, K, 4)
+        near = (lo < box[..., 2:]) & (hi > box[..., :2])  # boxes overlap on both axes
+        candidate = (near[..., 0] & near[..., 1]).any(-1)  # (B, P, E)
+        for g, p in zip(*np.nonzero(candidate.any(-1))):
+            env = envs[g]
+            hit = rays_blocked(self.models[env], self.datas[env], a[g, p : p + 1], b[g])[0]
+            out[g, p] = hit & candidate[g, p]
         return out
 
 
