@@ -36,8 +36,14 @@ def test_from_rest_a_held_move_covers_less_at_first_and_converges_to_it():
     assert slow[0] < steps[0] and slow[1] < 2 - 1e-3  # a lower force limit converges later
     assert slow[-1] == pytest.approx(2.0, abs=1e-6)
     # a = F / m: with 4 N on 1 kg the body reaches 2 m/s in 0.5 s, so the first step
-    # covers 0.5 * 2 * 0.5 + 2 * 0.5 = 1.5 m, up to the discretisation into 20 substeps
-    assert steps[0] == pytest.approx(1.5, abs=0.06)
+    # covers 0.5 * 2 * 0.5 + 2 * 0.5 = 1.5 m in continuous time; MuJoCo's Euler step
+    # (velocity first, then position) over n substeps of dt = 1 / n gives exactly
+    # dt * sum_k min(4 k dt, 2): 1.6 m at 10 substeps, 1.55 at 20
+    n = WALLED.physics_substeps
+    dt = 1.0 / n
+    euler = dt * sum(min(4 * k * dt, 2.0) for k in range(1, n + 1))
+    assert steps[0] == pytest.approx(euler, abs=1e-9)
+    assert abs(euler - 1.5) <= 2 * dt  # the discretisation error shrinks with dt
 
 
 def test_the_stiff_limit_follows_the_grid_trajectory():
@@ -130,7 +136,7 @@ def test_bad_physical_knobs_name_the_field(kwargs, match):
 
 
 def test_physical_knobs_need_the_physical_mode_and_its_substeps_default():
-    assert walled().physics_substeps == 20 and EnvConfig().physics_substeps == 1
+    assert walled().physics_substeps == 10 and EnvConfig().physics_substeps == 1
     assert walled(capture_radius=0.5, agent_contacts=False).capture_radius == 0.5
     for knobs in (
         {"obstacles": "pillars"},
@@ -155,7 +161,9 @@ def test_no_collision_sphere_sinks_into_a_wall_or_another_body_over_long_random_
     starts = rng.uniform(5, 95, (3, 5, 2))
     arenas.set_positions(starts)
     sphere = arenas.radius - arenas.margin
-    assert arenas.margin == pytest.approx(0.1) and sphere == pytest.approx(0.3)
+    # the margin is the longest travel in one substep (2 m a step)
+    assert arenas.margin == pytest.approx(2.0 / config.physics_substeps)
+    assert sphere == pytest.approx(config.body_radius - arenas.margin)
     worst_wall = worst_pair = np.inf
     for _ in range(300):
         target = rng.integers(-2, 3, (3, 5, 2)) / arenas.period_s

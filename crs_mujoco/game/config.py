@@ -22,7 +22,7 @@ BOUNDARY_MODES = ("exit", "wall")
 DYNAMICS_MODES = ("grid", "physical")
 OBSERVATION_MODES = ("paper", "paper+regime", "paper+velocity")
 OCCLUSION_MODES = ("block", "none")
-SUBSTEPS_DEFAULT = {"grid": 1, "physical": 20}
+SUBSTEPS_DEFAULT = {"grid": 1, "physical": 10}
 """`physics_substeps` when it is not given, per `dynamics` (docs/rules.md: Physical mode)."""
 PHYSICAL_DEFAULTS = {
     "obstacles": "none",

@@ -16,9 +16,10 @@ on: agents against the walls (when the arena has them), the obstacles and (knob
 takes no part in contacts (docs/rules.md: Physical mode).
 
 Contacts are detected `margin` ahead: the most a body travels in one substep at the
-largest move (2 cells a step, so 2 / substeps metres). A body moving at 2 m/s with 20
-substeps of 0.05 s goes 0.1 m a substep, so a contact detected only at touching lets
-it sink up to 0.1 m into a wall before the solver pushes back (measured: 5 cm). With
+largest move (2 cells a step, so 2 / substeps metres). A body moving at 2 m/s with 10
+substeps of 0.1 s goes 0.2 m a substep, so a contact detected only at touching lets
+it sink up to 0.2 m into a wall before the solver pushes back (at 20 substeps,
+measured: 5 cm). With
 the margin, the solver holds each collision sphere about `margin` off what it touches;
 the collision sphere is the body's radius less the margin, so the body's disc ends up
 touching the wall, and no collision sphere penetrates by more than the margin.

@@ -22,7 +22,6 @@ rest are clear without a ray (the answer is the ray casts' all the same).
 
 from __future__ import annotations
 
-import copy
 from collections.abc import Sequence
 
 import mujoco
@@ -36,6 +35,9 @@ SIGHT_MARGIN = 1e-6
 """Metres the sight geoms are shrunk by on every side."""
 SIGHT_HEIGHT = 0.5
 """Half-height of the sight geoms, metres; rays travel at their mid-height, z = 0."""
+
+SIGHT_MEMORY = "64K"
+"""The arena of each env's sight `MjData` (MJCF `<size memory>`)."""
 
 _GROUPS = np.zeros(6, dtype=np.uint8)
 _GROUPS[SIGHT_GROUP] = 1
@@ -73,27 +75,53 @@ def place_geom(
 
 
 class SightModels:
-    """One small model of sight geoms per env (ray casts test every geom of a model, so
-    each env casts against its own obstacles only, not the whole tiled model's)."""
+    """The sight geoms of every env, cast against one env at a time.
+
+    Ray casts test every geom of a model, so each env must cast against its own
+    obstacles only, not every env's. Every env has the same shapes in the same order, so
+    one small model of them serves all: each env's geometry (geom sizes, bounding
+    volumes, world positions) is kept in arrays, and written into the model and its data
+    before that env's rays are cast. (One model and `MjData` per env did the same with
+    430 KB each: 440 MB at 1024 envs.)"""
 
     def __init__(self, per_env: Sequence[Sequence[dict]]) -> None:
         template = list(per_env[0])
         self.shapes = [o["shape"] for o in template]
-        base = sight_model(template)
-        self.models = [base] + [copy.copy(base) for _ in range(len(per_env) - 1)]
-        self.datas = [mujoco.MjData(m) for m in self.models]
-        self.boxes = np.zeros((len(per_env), len(template), 4))
+        self.model = sight_model(template)
+        self.data = mujoco.MjData(self.model)
+        mujoco.mj_kinematics(self.model, self.data)  # the geoms' orientations (identity)
+        B, K = len(per_env), len(template)
+        self.size = np.zeros((B, K, 3))
+        self.aabb = np.zeros((B, K, 6))
+        self.rbound = np.zeros((B, K))
+        self.xpos = np.zeros((B, K, 3))
+        self.boxes = np.zeros((B, K, 4))
         """(B, K, 4): each env's obstacles' bounding boxes (x0, y0, x1, y1)."""
+        self._loaded = -1
         for env, items in enumerate(per_env):
             self.set(env, items)
 
     def set(self, env: int, obstacles: Sequence[dict]) -> None:
         """Env `env`'s obstacles (the same shapes in the same order)."""
-        model = self.models[env]
+        model = self.model
         for g, o in enumerate(obstacles):
             place_geom(model, g, o, SIGHT_MARGIN, 0.0, SIGHT_HEIGHT)
             self.boxes[env, g] = bounds(o)
-        mujoco.mj_kinematics(model, self.datas[env])
+        K = len(self.shapes)
+        self.size[env] = model.geom_size[:K]
+        self.aabb[env] = model.geom_aabb[:K]
+        self.rbound[env] = model.geom_rbound[:K]
+        self.xpos[env] = model.geom_pos[:K]
+        self._loaded = -1
+
+    def _load(self, env: int) -> None:
+        """Write env `env`'s geometry into the shared model and data."""
+        if self._loaded != env:
+            self.model.geom_size[:] = self.size[env]
+            self.model.geom_aabb[:] = self.aabb[env]
+            self.model.geom_rbound[:] = self.rbound[env]
+            self.data.geom_xpos[:] = self.xpos[env]
+            self._loaded = env
 
     def blocked(
         self, a: np.ndarray, b: np.ndarray, envs: Sequence[int] | None = None
@@ -111,8 +139,8 @@ class SightModels:
         near = (lo < box[..., 2:]) & (hi > box[..., :2])  # boxes overlap on both axes
         candidate = (near[..., 0] & near[..., 1]).any(-1)  # (B, P, E)
         for g, p in zip(*np.nonzero(candidate.any(-1))):
-            env = envs[g]
-            hit = rays_blocked(self.models[env], self.datas[env], a[g, p : p + 1], b[g])[0]
+            self._load(int(envs[g]))
+            hit = rays_blocked(self.model, self.data, a[g, p : p + 1], b[g])[0]
             out[g, p] = hit & candidate[g, p]
         return out
 
@@ -120,7 +148,11 @@ class SightModels:
 def sight_model(obstacles: Sequence[dict]) -> mujoco.MjModel:
     """A model holding only the sight geoms of `obstacles` (one arena at the origin)."""
     geoms = "".join(sight_geom_xml(o, f"sight_{i}") for i, o in enumerate(obstacles))
-    return mujoco.MjModel.from_xml_string(f"<mujoco><worldbody>{geoms}</worldbody></mujoco>")
+    # ray casts need no contacts or constraints: a small arena instead of MuJoCo's
+    # default (13.6 MB per MjData, one MjData per env)
+    return mujoco.MjModel.from_xml_string(
+        f'<mujoco><size memory="{SIGHT_MEMORY}"/><worldbody>{geoms}</worldbody></mujoco>'
+    )
 
 
 def rays_blocked(
