@@ -250,3 +250,34 @@ def test_paper_velocity_observation_appends_the_own_velocity():
     assert vx == pytest.approx(1.0, abs=1e-6)  # 4 N reach 2 m/s in half a step: 2 / MAX_MOVE
     assert out.final_obs.pursuer[0, 1, -2:].tolist() == [0.0, 0.0]
     assert core.State.__dataclass_fields__["pursuer_vel"].default is None
+
+
+def test_excluded_cells_of_many_boxes_match_the_cell_by_cell_test():
+    """The vectorised exclusion (random boxes, every reset) against the per-obstacle one
+    and against `point_clearance` itself, boxes at the border and cell-aligned included."""
+    from crs_mujoco.game.obstacles import random_boxes
+    from crs_mujoco.game.starts import excluded_cells, excluded_cells_of_boxes
+
+    rng = np.random.default_rng(2)
+    cells = np.stack(np.meshgrid(np.arange(101), np.arange(101), indexing="ij"), -1)
+    per = [random_boxes(rng.random((6, 4)), (100, 100)) for _ in range(12)]
+    per.append(
+        [
+            {"shape": "box", "center": [3.0, 50.0], "half_size": [2.6, 1.0]},
+            {"shape": "box", "center": [97.5, 97.5], "half_size": [2.5, 2.5]},
+            {"shape": "box", "center": [50.0, 50.0], "half_size": [2.0, 3.0]},
+            {"shape": "box", "center": [20.4, 80.6], "half_size": [1.0, 1.0]},
+            {"shape": "box", "center": [60.0, 10.0], "half_size": [4.6, 1.0]},
+            {"shape": "box", "center": [80.0, 30.0], "half_size": [1.0, 1.0]},
+        ]
+    )
+    centre = np.array([[o["center"] for o in items] for items in per])
+    half = np.array([[o["half_size"] for o in items] for items in per])
+    for radius in (0.3, 0.4, 0.5, 1.0):
+        got = excluded_cells_of_boxes(centre, half, (100, 100), radius)
+        for e, items in enumerate(per):
+            want = point_clearance(cells, items) <= radius
+            assert np.array_equal(got[e], want) and np.array_equal(
+                excluded_cells(items, (100, 100), radius), want
+            )
+    assert got.any() and not got.all()

@@ -59,6 +59,31 @@ def excluded_cells(
     return out
 
 
+def excluded_cells_of_boxes(
+    centre: np.ndarray, half: np.ndarray, arena_size: tuple[int, int], radius: float
+) -> np.ndarray:
+    """`excluded_cells` of many envs' boxes at once: centre, half (E, K, 2) metres.
+    Returns (E, L + 1, W + 1) bool. Each box's cells are tested on a stencil as large as
+    the largest box's reach, all boxes together."""
+    L, W = arena_size
+    E, K = centre.shape[:2]
+    out = np.zeros((E, L + 1, W + 1), dtype=bool)
+    if K == 0:
+        return out
+    lo = np.ceil(centre - half - radius).astype(np.int64)  # (E, K, 2) first cell of reach
+    span = int(np.floor(2 * (half.max() + radius))) + 2
+    offsets = np.arange(span)
+    x = lo[..., 0, None, None] + offsets[:, None]  # (E, K, S, 1)
+    y = lo[..., 1, None, None] + offsets[None, :]  # (E, K, 1, S)
+    dx = np.maximum(np.abs(x - centre[..., 0, None, None]) - half[..., 0, None, None], 0.0)
+    dy = np.maximum(np.abs(y - centre[..., 1, None, None]) - half[..., 1, None, None], 0.0)
+    inside = (x >= 0) & (x <= L) & (y >= 0) & (y <= W)
+    near = (dx * dx + dy * dy <= radius * radius) & inside  # (E, K, S, S)
+    e, k, i, j = np.nonzero(near)
+    out[e, x[e, k, i, 0], y[e, k, 0, j]] = True
+    return out
+
+
 TRIES = 8
 """Uniform band offsets a pursuer tries before enumerating its free cells."""
 

@@ -34,7 +34,7 @@ from crs_mujoco.game.obstacles import episode_obstacles, map_names, parse_obstac
 from crs_mujoco.game.params import batch_params
 from crs_mujoco.game.sensor import Perception
 from crs_mujoco.game.sides import EVADER, PURSUER
-from crs_mujoco.game.starts import StartSampler, excluded_cells
+from crs_mujoco.game.starts import StartSampler, excluded_cells, excluded_cells_of_boxes
 from crs_mujoco.sim.physics import TiledPhysics
 
 
@@ -202,7 +202,9 @@ class BatchedPursuit:
         drawn = episode_obstacles(keys, self._obstacle_arg, cfg.arena_size)
         for b, items in zip(envs, drawn):
             self.physics.set_obstacles(int(b), items, forward=False)
-        return np.stack([excluded_cells(o, cfg.arena_size, cfg.body_radius) for o in drawn])
+        centre = np.array([[o["center"] for o in items] for items in drawn])
+        half = np.array([[o["half_size"] for o in items] for items in drawn])
+        return excluded_cells_of_boxes(centre, half, cfg.arena_size, cfg.body_radius)
 
     # -- state ------------------------------------------------------------------------
     def obstacles(self, env_index: int) -> list[dict]:
