@@ -573,3 +573,29 @@ def test_the_library_refuses_a_bad_frame_rate_before_rendering(tmp_path, fps):
 def test_the_library_refuses_a_folder_as_the_video(tmp_path):
     with pytest.raises(ValueError, match="is a folder: expected an .mp4 file path"):
         render_video([object()], tmp_path, fps=10)
+
+
+def test_obstacles_are_drawn_and_the_perspective_camera_sees_the_arena_at_an_angle():
+    """A box drawn by the arena camera covers its footprint in the obstacle colour (the
+    floor elsewhere); the perspective camera draws the same frame differently, the
+    obstacle still in view."""
+    from crs_mujoco.record.style import PALETTE
+
+    cfg, frame, history = render_reference.wall_2v2()
+    box = {"shape": "box", "center": [70.0, 70.0], "half_size": [6.0, 4.0]}
+    with TraceRenderer(cfg) as r:
+        plain = r.render(frame, history).astype(int)
+        r.obstacles = [box]
+        drawn = r.render(frame, history).astype(int)
+        c, row = np.rint(r.pixel([box["center"]])[0]).astype(int)
+        c2, row2 = np.rint(r.pixel([(70.0, 60.0)])[0]).astype(int)  # beside the box
+    top = drawn[row, c]  # the box's lit top: its warm grey (PALETTE) under the headlight
+    r_, g_, b_ = PALETTE["obstacle"][:3]
+    assert plain[row, c].min() > 200 and (plain[row, c] - top).min() > 30
+    assert top[0] > top[2] and (r_ > b_)  # warm, as its colour
+    assert np.array_equal(drawn[row2, c2], plain[row2, c2])
+    with TraceRenderer(cfg, camera="perspective") as r:
+        r.obstacles = [box]
+        tilted = r.render(frame, history).astype(int)
+    assert tilted.shape == drawn.shape and np.abs(tilted - drawn).mean() > 5
+    assert (np.abs(tilted - top).max(-1) < 40).sum() > 50  # the box is in view

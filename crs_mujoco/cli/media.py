@@ -168,9 +168,10 @@ def _video_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--size", type=int, default=480, help="video width = height in pixels (480)")
     p.add_argument(
         "--camera",
-        choices=("arena", "agents"),
+        choices=("arena", "agents", "perspective"),
         default="arena",
-        help="arena: the whole arena (default); agents: follow the agents in play",
+        help="arena: the whole arena from above (default); agents: follow the agents in "
+        "play; perspective: the whole arena at an angle",
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar while rendering")
 

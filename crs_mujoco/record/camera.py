@@ -3,7 +3,8 @@
 `CAMERAS`: `arena` frames the whole arena (the MJCF's `top` camera as it is); `agents`
 follows the agents in play (`agents_views`): their bounding box with the pursuers' rd
 rings, at least `AGENTS_MIN_EXTENT` cells, smoothed over the frames, kept over the arena
-(the rule and why: docs/videos.md).
+(the rule and why: docs/videos.md); `perspective` sees the whole arena at an angle
+(`perspective_camera`), the overlays drawn as in the top view.
 """
 
 from __future__ import annotations
@@ -17,8 +18,15 @@ from crs_mujoco.game.config import EnvConfig
 from crs_mujoco.record.trace import Frame
 from crs_mujoco.sim.physics import TOP_CAMERA, env_spec
 
-CAMERAS = ("arena", "agents")
-"""`arena`: the whole arena (the MJCF's top camera); `agents`: follows the agents in play."""
+CAMERAS = ("arena", "agents", "perspective")
+"""`arena`: the whole arena (the MJCF's top camera); `agents`: follows the agents in play;
+`perspective`: the whole arena seen at an angle from the south (`perspective_camera`)."""
+PERSPECTIVE_ELEVATION = -40.0
+"""Degrees below the horizon the perspective camera looks down at the arena's centre."""
+PERSPECTIVE_AZIMUTH = 90.0
+"""Degrees: the perspective camera stands south of the arena, looking north."""
+PERSPECTIVE_DISTANCE = 1.5
+"""The perspective camera's distance from the arena's centre, in arena extents."""
 AGENTS_MIN_EXTENT = 25.0
 """Smallest vertical extent (cells) of the agents camera: a capture does not zoom to a point."""
 AGENT_PAD = 2.0
@@ -29,6 +37,19 @@ CAMERA_SMOOTHING = 0.2
 """Weight of the newest frame's framing in the agents camera's moving average (per frame)."""
 CAMERA_WINDOW = 30
 """Frames the agents camera averages over (0.8 ** 30 < 0.002 of the oldest one is left)."""
+
+
+def perspective_camera(config: EnvConfig):
+    """A free MuJoCo camera (`mujoco.MjvCamera`) seeing the whole arena at an angle."""
+    import mujoco
+
+    cam = mujoco.MjvCamera()
+    cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+    cam.lookat[:] = (*config.arena.centre, 0.0)
+    cam.distance = PERSPECTIVE_DISTANCE * config.arena.extent
+    cam.elevation = PERSPECTIVE_ELEVATION
+    cam.azimuth = PERSPECTIVE_AZIMUTH
+    return cam
 
 
 @dataclass(frozen=True)

@@ -48,7 +48,13 @@ import numpy as np
 from crs_mujoco.game.config import EnvConfig
 from crs_mujoco.game.obstacles import segments_blocked
 from crs_mujoco.game.sensor import DELAYED, REGIME_NAMES
-from crs_mujoco.record.camera import CAMERA_WINDOW, CAMERAS, View, agents_views
+from crs_mujoco.record.camera import (
+    CAMERA_WINDOW,
+    CAMERAS,
+    View,
+    agents_views,
+    perspective_camera,
+)
 from crs_mujoco.record.caption import caption_band, caption_rows
 from crs_mujoco.record.draw import SceneDrawer
 from crs_mujoco.record.gl import install_hint, select_gl_backend
@@ -236,7 +242,7 @@ class TraceRenderer:
 
     def view_of(self, frame: Frame, history: Sequence[Frame] = ()) -> View:
         """The camera's view of `frame` after `history` (earlier frames, oldest first)."""
-        if self.camera == "arena":
+        if self.camera != "agents":
             return self.arena_view
         window = [*list(history)[-CAMERA_WINDOW:], frame]
         return agents_views(
@@ -296,7 +302,11 @@ class TraceRenderer:
         self._aim(self.view_of(frame, history))
         # mj_kinematics leaves the cameras alone; the top camera's pose comes from here.
         mujoco.mj_camlight(model, self.physics.data)
-        self.renderer.update_scene(self.physics.data, camera=self.camera_name)
+        camera = self.camera_name
+        if self.camera == "perspective":
+            camera = perspective_camera(self.config)
+            camera.lookat[:2] += self._origin
+        self.renderer.update_scene(self.physics.data, camera=camera)
         if overlays:
             self._overlays(frame, list(history)[-self.trail :] if self.trail else [], rgba)
         out = np.empty((self.height, self.width, 3), np.uint8)
