@@ -110,7 +110,7 @@ def test_tau_must_be_integer_ge_0(tau):
 def test_counts_must_be_integers_ge_1(name, value):
     if name == "physics_substeps" and value is None:  # None: the mode's default
         assert EnvConfig(physics_substeps=None).physics_substeps == 1
-        assert EnvConfig(physics_substeps=None, dynamics="physical").physics_substeps == 20
+        assert EnvConfig(physics_substeps=None, dynamics="physical").physics_substeps == 10
         return
     with pytest.raises(ValueError, match=rf"{name}=" + re_value(value)):
         EnvConfig(**{name: value})
