@@ -281,3 +281,57 @@ def test_excluded_cells_of_many_boxes_match_the_cell_by_cell_test():
                 excluded_cells(items, (100, 100), radius), want
             )
     assert got.any() and not got.all()
+
+
+def _physical_traces(config, episodes=2, seed=5):
+    from crs_mujoco.record.trace import EpisodeRecorder
+
+    env = BatchedPursuit(config, 2)
+    env.reset(seed=seed)
+    recorder = EpisodeRecorder(lambda b, ep: ep < 2, lambda b, ep: {"env": b})
+    recorder.start(env)
+    while len(recorder.finished) < episodes:
+        obs = env.obs
+        pa, ea = env.rule_actions()
+        recorder.record(env, obs, pa, ea, env.step(pa, ea))
+    return recorder.pop_finished()[:episodes]
+
+
+def test_physical_logs_keep_float_positions_and_obstacles_and_verify_exactly(tmp_path):
+    import dataclasses
+
+    from crs_mujoco.record.mcap.reader import read_log
+    from crs_mujoco.record.mcap.scene import scene_update
+    from crs_mujoco.record.mcap.verify import verify_log
+    from crs_mujoco.record.mcap.writer import write_log
+
+    cfg = replace(WALLED, obstacles="random:6", scenario=2, max_steps=60)
+    traces = _physical_traces(cfg)
+    path = write_log(tmp_path / "physical.mcap", traces)
+    contents = read_log(path)
+    for got, want in zip(contents.traces, traces):
+        assert got.obstacles == want.obstacles and len(got.obstacles) == 6
+        for a, b in zip(got.frames, want.frames):
+            assert a.pursuer_pos.dtype == np.float64
+            assert np.array_equal(a.pursuer_pos, b.pursuer_pos)  # floats round-trip exactly
+            assert np.array_equal(a.evader_pos, b.evader_pos)
+    assert any(not np.array_equal(f.evader_pos, np.rint(f.evader_pos)) for f in traces[0].frames)
+    assert verify_log(contents) == []
+    # the scene: one entity per obstacle, and each link says whether an obstacle blocks it
+    trace = traces[0]
+    blocked_seen = set()
+    for t in range(len(trace.frames)):
+        scene = scene_update(trace, t, t * 10**9, trail=5)
+        ids = [e.id for e in scene.entities]
+        assert [i for i in ids if i.startswith("obstacle/")] == [f"obstacle/{n}" for n in range(6)]
+        for e in scene.entities:
+            for m in e.metadata:
+                if m.key.startswith("blocked/"):
+                    blocked_seen.add(m.value)
+    assert blocked_seen <= {"true", "false"} and "false" in blocked_seen
+    # a log whose obstacles differ from what its seed draws diverges at once
+    moved = [dict(o) for o in trace.obstacles]
+    moved[0]["center"] = [moved[0]["center"][0] + 1.0, moved[0]["center"][1]]
+    bad = dataclasses.replace(trace, obstacles=moved)
+    found = verify_log(read_log(write_log(tmp_path / "bad.mcap", [bad])))
+    assert [d.what for d in found] == ["obstacles"] and found[0].t == 0
