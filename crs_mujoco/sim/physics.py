@@ -77,11 +77,15 @@ def agent_names(config: EnvConfig) -> list[str]:
     ]
 
 
-def compose_env_mjcf(config: EnvConfig):
+def compose_env_mjcf(config: EnvConfig, obstacles=()):
     """One arena with its agents, as a dm_control `mjcf.RootElement`.
 
     Where the floor, the drawn boundary lines, the walls and the camera go comes from
     the config's `Arena`; how thick and high they are, from `models/arena.xml`.
+    `obstacles` (dicts of `game/obstacles.py`, physical mode): a contact geom
+    `obstacle_{i}` each, a box or a cylinder for a disc, on a static body of its own
+    (`STATIC_PREFIX`) at the obstacle's centre (`PhysicalArenas.set_obstacles` moves the
+    body).
     """
     mjcf = _mjcf()
     models = resources.models_dir()
@@ -124,6 +128,26 @@ def compose_env_mjcf(config: EnvConfig):
             body = arena.worldbody.add("body", name=f"{STATIC_PREFIX}wall_{side}", pos=pos)
             body.add("geom", name=f"wall_{side}", dclass=dclass, size=size)
 
+    for i, o in enumerate(obstacles):
+        x, y = o["center"]
+        body = arena.worldbody.add(
+            "body", name=f"{STATIC_PREFIX}obstacle_{i}", pos=[x, y, OBSTACLE_HEIGHT]
+        )
+        if o["shape"] == "box":
+            kind, size = "box", [*o["half_size"], OBSTACLE_HEIGHT]
+        else:
+            kind, size = "cylinder", [o["radius"], OBSTACLE_HEIGHT]
+        body.add(
+            "geom",
+            name=f"obstacle_{i}",
+            type=kind,
+            size=size,
+            group=2,
+            contype=1,
+            conaffinity=1,
+            rgba=OBSTACLE_RGBA,
+        )
+
     camera = arena.find("camera", "top")
     camera.pos = [centre[0], centre[1], camera.pos[2] + shape.extent]
     camera.fovy = min(top_camera_extent(config), MJCF_FOVY_MAX)
@@ -136,6 +160,10 @@ def compose_env_mjcf(config: EnvConfig):
     return arena
 
 
+OBSTACLE_HEIGHT = 0.5
+"""Half-height of the obstacle geoms, metres (drawing only: the agents move in the plane)."""
+OBSTACLE_RGBA = [0.35, 0.33, 0.3, 1]
+"""The obstacle geoms' colour (that of the maps in `models/`)."""
 TOP_CAMERA = "top"
 """Name of the arena's top-down camera (models/arena.xml)."""
 STATIC_PREFIX = "static_"
@@ -174,9 +202,10 @@ def check_buildable(config: EnvConfig) -> None:
         ) from None
 
 
-def env_spec(config: EnvConfig) -> mujoco.MjSpec:
-    """One env as an MjSpec: the dm_control composition, with the top camera orthographic."""
-    spec = mujoco.MjSpec.from_string(compose_env_mjcf(config).to_xml_string())
+def env_spec(config: EnvConfig, obstacles=()) -> mujoco.MjSpec:
+    """One env as an MjSpec: the dm_control composition (with `obstacles`, see
+    `compose_env_mjcf`), with the top camera orthographic."""
+    spec = mujoco.MjSpec.from_string(compose_env_mjcf(config, obstacles).to_xml_string())
     # dm_control's schema lacks the camera's `orthographic` attribute, so it is set here.
     spec.camera(TOP_CAMERA).proj = mujoco.mjtProjection.mjPROJ_ORTHOGRAPHIC
     _drop_attachment_bodies(spec, agent_names(config))
@@ -265,36 +294,6 @@ def tile_origins(num_envs: int, arena_size: tuple[int, int], row: bool = False) 
     return np.stack([(b % cols) * pitch[0], (b // cols) * pitch[1]], -1)
 
 
-OBSTACLE_HEIGHT = 0.5
-"""Half-height of the obstacle geoms, metres (drawing only: the agents move in the plane)."""
-
-
-def add_obstacle_geoms(spec: mujoco.MjSpec, obstacles) -> None:
-    """Give an arena's spec a contact geom `obstacle_{i}` per obstacle dict
-    (`game/obstacles.py`): a box, or a cylinder for a disc, each on a static body of its
-    own (`STATIC_PREFIX`), placed at the body's origin (`PhysicalArenas.set_obstacles`
-    moves the body)."""
-    for i, o in enumerate(obstacles):
-        x, y = o["center"]
-        if o["shape"] == "box":
-            kind, size = mujoco.mjtGeom.mjGEOM_BOX, [*o["half_size"], OBSTACLE_HEIGHT]
-        else:
-            kind, size = mujoco.mjtGeom.mjGEOM_CYLINDER, [o["radius"], OBSTACLE_HEIGHT, 0]
-        body = spec.worldbody.add_body(
-            name=f"{STATIC_PREFIX}obstacle_{i}", pos=[x, y, OBSTACLE_HEIGHT]
-        )
-        body.add_geom(
-            name=f"obstacle_{i}",
-            type=kind,
-            size=size,
-            pos=[0.0, 0.0, 0.0],
-            group=2,
-            contype=1,
-            conaffinity=1,
-            rgba=[0.35, 0.33, 0.3, 1],
-        )
-
-
 DRAWING_ONLY = ("floor", "boundary_south", "boundary_north", "boundary_west", "boundary_east")
 """The geoms of `models/arena.xml` that are only drawn (no contacts)."""
 
@@ -319,7 +318,7 @@ def build_model(
     Names inside env b are prefixed `block_{b // TILE_BLOCK}/env_{b}/`. `physical`
     keeps gravity, actuation and contacts on (`sim/physical.py`); otherwise the grid
     dynamics disables them. `obstacles`: one list of obstacle dicts, given to every
-    arena (`add_obstacle_geoms`; `PhysicalArenas.set_obstacles` moves them per env).
+    arena (`compose_env_mjcf`; `PhysicalArenas.set_obstacles` moves them per env).
     """
     params = as_params(config)
     config = params.shape
@@ -329,11 +328,9 @@ def build_model(
         cfg = params.config_of(b)
         key = (cfg.arena_size, cfg.n_pursuers, cfg.n_evaders, cfg.boundary)
         if key not in children:
-            children[key] = env_spec(cfg)
+            children[key] = env_spec(cfg, obstacles or ())
             if physical:
                 _strip_drawing(children[key])
-            if obstacles:
-                add_obstacle_geoms(children[key], obstacles)
         return children[key]
 
     child = child_of(0)
