@@ -335,3 +335,64 @@ def test_physical_logs_keep_float_positions_and_obstacles_and_verify_exactly(tmp
     bad = dataclasses.replace(trace, obstacles=moved)
     found = verify_log(read_log(write_log(tmp_path / "bad.mcap", [bad])))
     assert [d.what for d in found] == ["obstacles"] and found[0].t == 0
+
+
+PHYSICAL_RUN = """\
+[env]
+dynamics = "physical"
+boundary = "wall"
+obstacles = "random:3"
+arena_size = [30, 30]
+max_steps = 20
+scenario = 2
+
+[dqn]
+hidden = [16]
+batch_size = 8
+buffer_size = 200
+learning_starts = 20
+target_sync = 10
+eps_decay_episodes = 4
+
+[run]
+pursuer_policy = "crs-dqn"
+evader_policy = "crs-dqn"
+train_episodes = 4
+test_episodes = 3
+seeds = [0, 1]
+device = "cpu"
+torch_threads = 1
+checkpoint_every = 1
+"""
+
+
+def test_a_killed_physical_training_finishes_exactly_as_an_uninterrupted_one(tmp_path):
+    """Both sides learning among random obstacles: a run stopped after 3 episodes and
+    resumed from its checkpoint (MuJoCo's integration state, the obstacles and the
+    bodies out of play inside it) writes the episodes and summary of an uninterrupted one."""
+    import json
+
+    import torch
+
+    from crs_mujoco.experiments import checkpoints, runs
+    from crs_mujoco.experiments import presets as preset_files
+    from crs_mujoco.files import provenance, write_json
+    from crs_mujoco.learn.trainer import Trainer
+
+    preset = tmp_path / "physical-tiny.toml"
+    preset.write_text(PHYSICAL_RUN)
+    run = preset_files.build_run(preset_files.load_preset(str(preset)))
+    whole = tmp_path / "whole"
+    runs.train(run, whole, provenance(), progress=False)
+    out = tmp_path / "killed"
+    trainer = Trainer(run)
+    while len(trainer.records) < 3:
+        assert trainer.advance()
+    write_json(out / "config.json", {"run": run.to_dict(), **provenance()})
+    checkpoints.save(out / "checkpoint.pt", trainer.state_dict())
+    summary = runs.train(run, out, provenance(), progress=False)
+    assert (out / "episodes.csv").read_text() == (whole / "episodes.csv").read_text()
+    assert summary == json.loads((whole / "summary.json").read_text())
+    a = torch.load(out / "policy.pt", weights_only=False)["networks"]["pursuer"]
+    b = torch.load(whole / "policy.pt", weights_only=False)["networks"]["pursuer"]
+    assert all(torch.equal(a[k], b[k]) for k in b)
