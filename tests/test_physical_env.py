@@ -396,3 +396,22 @@ def test_a_killed_physical_training_finishes_exactly_as_an_uninterrupted_one(tmp
     a = torch.load(out / "policy.pt", weights_only=False)["networks"]["pursuer"]
     b = torch.load(whole / "policy.pt", weights_only=False)["networks"]["pursuer"]
     assert all(torch.equal(a[k], b[k]) for k in b)
+
+
+def test_the_pettingzoo_render_draws_the_episodes_obstacles():
+    from crs_mujoco.sim.pettingzoo import PursuitEnv
+
+    cfg = replace(WALLED, obstacles="rooms")
+    with_obstacles = PursuitEnv(cfg, render_mode="rgb_array")
+    with_obstacles.reset(seed=1)
+    drawn = with_obstacles.render().astype(int)
+    renderer = with_obstacles._renderer
+    # a point on the rooms map's vertical inner wall, away from its doorways
+    wall = next(o for o in with_obstacles.obstacles() if o["half_size"][0] < o["half_size"][1])
+    c, row = np.rint(renderer.pixel([wall["center"]])[0]).astype(int)
+    open_arena = PursuitEnv(replace(WALLED), render_mode="rgb_array")
+    open_arena.reset(seed=1)
+    plain = open_arena.render().astype(int)
+    assert plain[row, c].min() > 200 and (plain[row, c] - drawn[row, c]).min() > 30
+    with_obstacles.close()
+    open_arena.close()

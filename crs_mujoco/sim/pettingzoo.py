@@ -284,7 +284,8 @@ class PursuitEnv(ParallelEnv):
         """The current state from the arena's top camera, (480, 480, 3) uint8, or None.
 
         Drawn by `record.video.TraceRenderer`, the renderer of the videos, with the same
-        overlays (rc / rd rings, links by regime, stale markers, captures). The trails
+        overlays (rc / rd rings, links by regime, stale markers, captures, the episode's
+        obstacles in the physical mode). The trails
         show the frames rendered earlier in this episode, so render every step for
         full trails.
         """
@@ -306,6 +307,7 @@ class PursuitEnv(ParallelEnv):
         self._render_episode = episode
         frames.append(frame)
         del frames[: -(self._renderer.trail + 1)]
+        self._renderer.obstacles = self.core.obstacles(0)  # the episode's (physical mode)
         return self._renderer.render(frame, frames[:-1])
 
     def close(self) -> None:
