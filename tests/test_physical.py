@@ -47,9 +47,12 @@ def test_from_rest_a_held_move_covers_less_at_first_and_converges_to_it():
 
 
 def test_the_stiff_limit_follows_the_grid_trajectory():
-    """With a force limit of 10 kN the body reaches each commanded velocity in one substep
-    (1/20 of a step), so after each step it is within 2 x 1/20 of a cell of where the grid
-    rules put it, over a random sequence of moves with no contact."""
+    """With a force limit of 10 kN the controller's force kv (v_target - v), kv = mass /
+    substep, is never clipped, so the body reaches each commanded velocity within the
+    first substep, and MuJoCo's Euler step (velocity, then position) moves it by that
+    velocity from the first substep on: the physical trajectory is the grid's, up to
+    rounding. Tolerance 1e-9 m over 30 random moves with no contact (measured: 3e-13 m
+    at 10 substeps, 6e-13 m at 20)."""
     rng = np.random.default_rng(4)
     arenas = PhysicalArenas(walled(pursuer_max_force=1e4, evader_max_force=1e4), 1)
     arenas.set_positions(START[None])
@@ -60,7 +63,17 @@ def test_the_stiff_limit_follows_the_grid_trajectory():
         pos, _, _ = arenas.step(moves)
         grid += moves[0]
         worst = max(worst, float(np.abs(pos[0] - grid).max()))
-    assert worst <= 2 / 20 + 1e-9
+    assert worst <= 1e-9
+    # with the default force limit the same moves are not followed: inertia is felt
+    arenas = PhysicalArenas(walled(), 1)
+    arenas.set_positions(START[None])
+    rng, grid, worst = np.random.default_rng(4), START.copy(), 0.0
+    for _ in range(30):
+        moves = rng.integers(-1, 2, (1, 3, 2))
+        pos, _, _ = arenas.step(moves)
+        grid += moves[0]
+        worst = max(worst, float(np.abs(pos[0] - grid).max()))
+    assert worst > 0.1
 
 
 def test_walls_stop_bodies_and_flag_the_steps_with_contact():
