@@ -53,6 +53,12 @@ from crs_mujoco.sim.physics import (
 from crs_mujoco.sim.sight import SightModels, place_geom
 
 
+NEAR_MOVES = 2.0
+"""How many longest moves a body is allowed per control step when pairs are pruned for
+the capture test (a body pushed by another can go faster than it is commanded; twice the
+longest move is a wide bound: a push transfers at most the pusher's speed)."""
+
+
 def closest_approach(before: np.ndarray, after: np.ndarray) -> np.ndarray:
     """(...) the smallest length of r(s) = before + s (after - before) for s in [0, 1]:
     how close two bodies moving in straight lines came, from their offsets (..., 2) at
@@ -289,14 +295,27 @@ class PhysicalArenas:
         closest = np.full((self.num_envs, p, n - p), np.inf)
         touched = np.zeros(self.num_envs * n, dtype=bool)
         pos = self.qpos
-        before = pos[:, :p, None] - pos[:, None, p:]  # (B, NP, NE, 2) pursuer - evader
+        # Only pairs that can come within the capture radius in this step need their
+        # closest approach: both move at most MAX_MOVE (and a little more when pushed),
+        # so pairs farther apart than capture_radius + 2 * NEAR_MOVES * MAX_MOVE at the
+        # start keep an infinite `closest` (no capture either way).
+        offset = pos[:, :p, None] - pos[:, None, p:]  # (B, NP, NE, 2) pursuer - evader
+        reach = self.config.capture_radius + 2 * NEAR_MOVES * MAX_MOVE
+        near = np.nonzero((offset * offset).sum(-1) <= reach * reach)
+        b, i, k = near
+        before = offset[near]  # (M, 2)
+        force = np.empty_like(self.qvel)
         for _ in range(self.substeps):
-            force = np.clip(self.kv * (target - self.qvel), -self.max_force, self.max_force)
-            self.ctrl[...] = force / self.max_force
+            np.subtract(target, self.qvel, out=force)
+            np.multiply(self.kv, force, out=force)
+            np.minimum(force, self.max_force, out=force)
+            np.maximum(force, -self.max_force, out=force)
+            np.divide(force, self.max_force, out=self.ctrl)
             mujoco.mj_step(self.model, self.data)
-            after = pos[:, :p, None] - pos[:, None, p:]
-            np.minimum(closest, closest_approach(before, after), out=closest)
-            before = after
+            if len(b):
+                after = pos[b, i] - pos[b, p + k]
+                closest[near] = np.minimum(closest[near], closest_approach(before, after))
+                before = after
             touched |= self._wall_contacts()
         return self.qpos.copy(), closest, touched.reshape(self.num_envs, n)
 
