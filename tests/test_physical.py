@@ -102,7 +102,12 @@ def test_capture_distance_is_the_closest_over_the_substeps_and_paths_cross():
     pos, closest, _ = arenas.step(moves)
     assert closest.shape == (1, 2, 1)
     assert closest[0, 0, 0] < 0.25 and pos[0, 0, 0] > 51.5  # they met inside the step
-    assert closest[0, 1, 0] == pytest.approx(np.hypot(40, 40), abs=0.01)  # at the end of the step
+    # pursuer 1 is 57 m away: no capture is possible in the step, so its pair is not
+    # followed (inf); a pair within reach gets its true closest approach
+    assert closest[0, 1, 0] == np.inf
+    arenas.set_positions(np.array([[[50.0, 50.0], [48.0, 56.0], [52.0, 50.0]]]))
+    _, closest, _ = arenas.step(np.array([[[0, 0], [0, 0], [0, 0]]]))
+    assert closest[0, 1, 0] == pytest.approx(np.hypot(4, 6), abs=1e-9)
 
 
 def test_same_moves_give_the_same_trajectory_and_a_batch_equals_its_envs_alone():

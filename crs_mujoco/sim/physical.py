@@ -52,7 +52,6 @@ from crs_mujoco.sim.physics import (
 )
 from crs_mujoco.sim.sight import SightModels, place_geom
 
-
 NEAR_MOVES = 2.0
 """How many longest moves a body is allowed per control step when pairs are pruned for
 the capture test (a body pushed by another can go faster than it is commanded; twice the
@@ -281,7 +280,8 @@ class PhysicalArenas:
         agents out of play (`freeze`) hold still whatever their moves.
 
         Returns (positions (B, N, 2) float64 metres, the smallest pursuer-evader centre
-        distance over the step (B, NP, NE), wall contact during the step (B, N) bool).
+        distance over the step (B, NP, NE); inf for a pair too far apart at the start to
+        come within `capture_radius` in the step; wall contact during the step (B, N) bool).
         The smallest distance is exact for the substeps' straight moves: each pair's
         closest approach between consecutive substeps (`closest_approach`), so a pair
         that crosses between two substeps is not missed whatever their number.
