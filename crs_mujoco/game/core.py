@@ -111,8 +111,8 @@ class PhysicsStep(NamedTuple):
     """What the physical shell measured over one control step (docs/rules.md: Physical mode)."""
 
     closest: np.ndarray
-    """(B, NP, NE) float64: each pursuer-evader pair's smallest centre distance over the
-    step's substeps, metres."""
+    """(B, NP, NE) float64: each pursuer-evader pair's smallest centre distance during
+    the step, metres (inf where the pair was too far apart for a capture)."""
     touched: np.ndarray
     """(B, NP + NE) bool: the agent touched a wall during the step."""
     pursuer_vel: np.ndarray
