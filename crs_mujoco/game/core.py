@@ -199,16 +199,12 @@ def reset_where(state: State, where: np.ndarray, fresh: State) -> State:
     """Replace the envs selected by `where` ((B,) bool) with `fresh` (a State of those envs)."""
     out = {}
     for name in State.__dataclass_fields__:
-        old, new = getattr(state, name), getattr(fresh, name)
-        if old is None and new is None:
+        old = getattr(state, name)
+        if old is None:  # a field of the other mode: None in every state of the batch
             out[name] = None
             continue
-        value = (
-            np.ones_like(new, shape=(state.num_envs,) + new.shape[1:])
-            if old is None
-            else old.copy()
-        )
-        value[where] = new
+        value = old.copy()
+        value[where] = getattr(fresh, name)
         out[name] = value
     return State(**out)
 

@@ -238,18 +238,6 @@ class PhysicalArenas:
         self.model.geom_conaffinity[geoms] = np.where(frozen, 0, self._conaffinity[envs])
         self._frozen[envs] = frozen
 
-    def update_kinematics(self) -> None:
-        """Recompute body poses from qpos (for rendering)."""
-        mujoco.mj_kinematics(self.model, self.data)
-
-    def world_origin(self) -> np.ndarray:
-        """(B, 2) world position of each env's lattice origin (metres)."""
-        return self.origins.copy()
-
-    def set_team_positions(self, pursuer_pos: np.ndarray, evader_pos: np.ndarray) -> None:
-        """Place the pursuers (B, NP, 2) and evaders (B, NE, 2) at rest (metres)."""
-        self.set_positions(np.concatenate([pursuer_pos, evader_pos], 1))
-
     def velocity(self) -> np.ndarray:
         """(B, N, 2) float64: the agents' velocities, cells per control step."""
         return self.qvel * self.period_s
