@@ -199,6 +199,54 @@ def test_no_collision_sphere_sinks_into_a_wall_or_another_body_over_long_random_
     assert ((arenas.qpos > 0) & (arenas.qpos < 100)).all()  # every body in its own arena
 
 
+def test_the_wall_flags_are_those_of_mujocos_contact_list(monkeypatch):
+    """`step`'s wall flags come from the positions at each substep's start; they must be
+    exactly the agents that MuJoCo's contact list has against a wall geom in some substep,
+    over long random episodes that keep bodies pressed on walls and in corners, with
+    agents out of play (no contacts) among them and an env without walls in the batch."""
+    import dataclasses
+
+    import mujoco
+
+    from crs_mujoco.game.params import batch_params
+
+    config = walled(n_pursuers=3, n_evaders=2, pursuer_max_force=20.0, evader_max_force=20.0)
+    configs = [config, config, dataclasses.replace(config, boundary="exit")]
+    arenas = PhysicalArenas(batch_params(configs, 3), 3)
+    rng = np.random.default_rng(5)
+    arenas.set_positions(rng.uniform(1, 6, (3, 5, 2)))  # near the south-west corner
+    names = [arenas.model.geom(g).name or "" for g in range(arenas.model.ngeom)]
+    walls = np.array(["/wall_" in name for name in names])
+    agent_of = arenas._agent_of_geom
+    seen = np.zeros(3 * 5, dtype=bool)
+    real_step = mujoco.mj_step
+
+    def step_and_record(model, data, *args):
+        real_step(model, data, *args)
+        geoms = data.contact.geom[: data.ncon]
+        for g0, g1 in geoms:
+            if walls[g0] and agent_of[g1] >= 0:
+                seen[agent_of[g1]] = True
+            if walls[g1] and agent_of[g0] >= 0:
+                seen[agent_of[g0]] = True
+
+    monkeypatch.setattr(mujoco, "mj_step", step_and_record)
+    touched_steps, out = 0, np.zeros((3, 5), dtype=bool)
+    for t in range(400):
+        if t % 50 == 25:  # some agents out of play (captured, say); exits stay out
+            arenas.freeze(out | (rng.random((3, 5)) < 0.3))
+        seen[:] = False
+        moves = rng.integers(-2, 3, (3, 5, 2))
+        moves[:, :, :] = np.where(rng.random((3, 5, 1)) < 0.6, -np.abs(moves), moves)
+        pos, _, touched = arenas.step(moves)
+        out[2] |= ((pos[2] <= 0) | (pos[2] >= 100)).any(-1)  # env 2's exits leave play
+        arenas.freeze(arenas._frozen | out)
+        assert np.array_equal(touched.reshape(-1), seen), t
+        touched_steps += int(touched.any())
+    assert touched_steps > 100  # the episodes did press on the walls
+    assert not touched[2].any()  # no walls in env 2
+
+
 # -- obstacles ---------------------------------------------------------------------------
 BOXES = [
     {"shape": "box", "center": [50.0, 50.0], "half_size": [5.0, 5.0]},

@@ -131,9 +131,8 @@ class PhysicalArenas:
                 for g in np.flatnonzero(self.model.geom_bodyid == bodies[b, j]):
                     self._agent_of_geom[g] = b * n + j
                     self._geom_of_agent[b, j] = g
-        self._wall = np.array(
-            ["/wall_" in (self.model.geom(g).name or "") for g in range(self.model.ngeom)]
-        )
+        self._walled = np.broadcast_to(params.wall, (num_envs,)).copy()
+        """Which envs have walls (per-env Params may differ in the boundary)."""
         # detect contacts one substep's largest travel ahead; shrink the collision spheres
         # by as much, so that bodies still meet walls and each other at their radius
         self.margin = MAX_MOVE / self.substeps  # below body_radius (EnvConfig checks)
@@ -151,6 +150,8 @@ class PhysicalArenas:
         self._conaffinity = self.model.geom_conaffinity[self._geom_of_agent].copy()
         self._frozen = np.zeros((num_envs, n), dtype=bool)
         """Agents out of play: held still, out of every contact."""
+        self._track = np.empty((self.substeps + 1, num_envs, n, 2))
+        """`step`'s positions at each substep's start and the end."""
         self.origins = tile_origins(num_envs, config.arena_size, row=True)
         self._shapes = [o["shape"] for o in template]
         self._obstacles: list[list[dict]] = [[] for _ in range(num_envs)]
@@ -279,43 +280,49 @@ class PhysicalArenas:
         if np.count_nonzero(frozen):
             target = np.where(frozen[..., None], 0.0, target)
             self.qvel[frozen] = 0.0
-        n, p = self.config.n_agents, self.n_pursuers
-        closest = np.full((self.num_envs, p, n - p), np.inf)
-        touched = np.zeros(self.num_envs * n, dtype=bool)
-        pos = self.qpos
-        # Only pairs that can come within the capture radius in this step need their
-        # closest approach: both move at most MAX_MOVE (and a little more when pushed),
-        # so pairs farther apart than capture_radius + 2 * NEAR_MOVES * MAX_MOVE at the
-        # start keep an infinite `closest` (no capture either way).
-        offset = pos[:, :p, None] - pos[:, None, p:]  # (B, NP, NE, 2) pursuer - evader
-        reach = self.config.capture_radius + 2 * NEAR_MOVES * MAX_MOVE
-        near = np.nonzero((offset * offset).sum(-1) <= reach * reach)
-        b, i, k = near
-        before = offset[near]  # (M, 2)
+        track = self._track  # the positions at the start of each substep, and at the end
+        track[0] = self.qpos
         force = np.empty_like(self.qvel)
-        for _ in range(self.substeps):
+        for s in range(self.substeps):
             np.subtract(target, self.qvel, out=force)
             np.multiply(self.kv, force, out=force)
             np.minimum(force, self.max_force, out=force)
             np.maximum(force, -self.max_force, out=force)
             np.divide(force, self.max_force, out=self.ctrl)
             mujoco.mj_step(self.model, self.data)
-            if len(b):
-                after = pos[b, i] - pos[b, p + k]
-                closest[near] = np.minimum(closest[near], closest_approach(before, after))
-                before = after
-            touched |= self._wall_contacts()
-        return self.qpos.copy(), closest, touched.reshape(self.num_envs, n)
+            track[s + 1] = self.qpos
+        return self.qpos.copy(), self._closest(track), self._wall_touched(track[:-1])
 
-    def _wall_contacts(self) -> np.ndarray:
-        """(B * N,) bool: the agents in contact with a wall now."""
-        out = np.zeros(self.num_envs * self.config.n_agents, dtype=bool)
-        ncon = self.data.ncon
-        if ncon == 0:
-            return out
-        geoms = self.data.contact.geom[:ncon]
-        agent = self._agent_of_geom[geoms]
-        wall = self._wall[geoms]
-        hit = np.concatenate([agent[:, 0][wall[:, 1]], agent[:, 1][wall[:, 0]]])
-        out[hit[hit >= 0]] = True
-        return out
+    def _closest(self, track: np.ndarray) -> np.ndarray:
+        """(B, NP, NE): each pair's smallest centre distance over the substeps' straight
+        moves between the positions `track` (S + 1, B, N, 2); inf for pairs too far
+        apart at the start to come within the capture radius in the step."""
+        n, p = self.config.n_agents, self.n_pursuers
+        closest = np.full((self.num_envs, p, n - p), np.inf)
+        # Only pairs that can come within the capture radius in this step need their
+        # closest approach: both move at most MAX_MOVE (and a little more when pushed),
+        # so pairs farther apart than capture_radius + 2 * NEAR_MOVES * MAX_MOVE at the
+        # start keep an infinite `closest` (no capture either way).
+        start = track[0]
+        offset = start[:, :p, None] - start[:, None, p:]  # (B, NP, NE, 2) pursuer - evader
+        reach = self.config.capture_radius + 2 * NEAR_MOVES * MAX_MOVE
+        near = np.nonzero((offset * offset).sum(-1) <= reach * reach)
+        b, i, k = near
+        if len(b):
+            offsets = track[:, b, i] - track[:, b, p + k]  # (S + 1, M, 2)
+            closest[near] = closest_approach(offsets[:-1], offsets[1:]).min(axis=0)
+        return closest
+
+    def _wall_touched(self, track: np.ndarray) -> np.ndarray:
+        """(B, N) bool: the agents in play that touched a wall in a substep, from the
+        positions `track` (S, B, N, 2) at the substeps' starts, where MuJoCo detects
+        contacts. A wall's inner face stands on the arena's side and an agent's collision
+        sphere (radius `body_radius - margin`) meets it within `margin`: a contact exists
+        while the centre is closer to a side than `body_radius` (the same test as
+        MuJoCo's contact list, `tests/test_physical.py`)."""
+        L, W = self.config.arena_size
+        x, y = track[..., 0], track[..., 1]
+        gap = np.minimum(np.minimum(x, L - x), np.minimum(y, W - y))  # (S, B, N)
+        touched = (gap < self.radius).any(axis=0)
+        touched &= self._walled[:, None] & ~self._frozen
+        return touched
