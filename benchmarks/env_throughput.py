@@ -11,9 +11,11 @@ machine drifts from minute to minute):
    `pursuit_v5`) on a 100 x 100 grid with 2 pursuers and 1 evader, uniform random moves,
    reset whenever `env.agents` is empty.
 4. The physical mode (docs/rules.md: Physical mode): `BatchedPursuit` at 1024 envs of
-   `EnvConfig(dynamics="physical", boundary="wall")` (20 substeps a control step, the
+   `EnvConfig(dynamics="physical", boundary="wall")` (10 substeps a control step, the
    default), without obstacles and with `obstacles="random:4"` (4 boxes an arena, line
-   of sight cast every step), uniform random moves.
+   of sight cast every step), uniform random moves; and the seconds MuJoCo's `mj_step`
+   took in those steps (MuJoCo's own timer): its floor, the rate the physical mode
+   would reach with everything but MuJoCo's step free.
 5. The physics peer, VMAS `simple_tag` (2 adversaries, 1 good agent, 2 landmarks, 1024
    envs, CPU, one torch thread, uniform random continuous actions; `physics_peer.py`).
 6. Memory of a fresh subprocess that builds `BatchedPursuit(EnvConfig(tau=10), 1024)`,
@@ -131,6 +133,10 @@ class Bench:
     warmup: Callable[[], Any]
     build_s: float | None = None
     seconds: list[float] = field(default_factory=list)
+    mujoco_s: list[float] = field(default_factory=list)
+    """Per repeat, the seconds spent in `mj_step` (physical benches: MuJoCo's timer)."""
+    mujoco_timer: Callable[[], float] | None = None
+    """The seconds `mj_step` took since the last call (physical benches)."""
 
     def rates(self) -> list[float]:
         return [self.num_envs * self.steps / s for s in self.seconds]
@@ -146,6 +152,7 @@ class Bench:
             "seconds": self.seconds,
             "env_steps_per_s": rates,
             "median_env_steps_per_s": statistics.median(rates) if rates else None,
+            "mujoco_s": self.mujoco_s or None,
         }
 
 
@@ -192,7 +199,24 @@ def make_batched(
         run=lambda: advance(steps),
         warmup=lambda: advance(warmup_steps),
         build_s=build_s,
+        mujoco_timer=None if physical is None else _step_timer(env.physics.data),
     )
+
+
+def _step_timer(data) -> Callable[[], float]:
+    """A function that returns the seconds MuJoCo's `mj_step` took on `data` since its
+    last call (MuJoCo's mjTIMER_STEP)."""
+    import mujoco
+
+    timer = data.timer[mujoco.mjtTimer.mjTIMER_STEP]
+
+    def seconds() -> float:
+        spent = float(timer.duration)
+        timer.duration = 0.0
+        timer.number = 0
+        return spent
+
+    return seconds
 
 
 def _parallel_loop(env, steps: int, warmup_steps: int, seed: int, reset_seed: int):
@@ -365,9 +389,24 @@ def evaluate_physical(results: dict[str, Any], memory: dict[str, Any] | None) ->
                 "target": f"{results[key]['name'] if key in results else key} >= "
                 f"{TARGET_PHYSICAL_RATIO:g}x VMAS simple_tag (side by side)",
                 "measured": measured,
-                "result": verdict(None if not (rate and vmas) else rate >= TARGET_PHYSICAL_RATIO * vmas),
+                "result": verdict(
+                    None if not (rate and vmas) else rate >= TARGET_PHYSICAL_RATIO * vmas
+                ),
             }
         )
+        spent = results.get(key, {}).get("mujoco_s")
+        if spent and rate:
+            r = results[key]
+            floor = r["num_envs"] * r["steps"] / statistics.median(spent)
+            share = statistics.median(m / t for m, t in zip(spent, r["seconds"]))
+            out.append(
+                {
+                    "target": f"(info) {key}: MuJoCo's mj_step alone in those steps (its floor)",
+                    "measured": f"{share:.0%} of the step; {fmt_rate(floor)} env-steps/s if "
+                    f"the rest were free" + (f" ({floor / vmas:.2f}x VMAS)" if vmas else ""),
+                    "result": "info",
+                }
+            )
     if memory and "after_steps" in memory:
         out.append(
             {
@@ -419,7 +458,7 @@ def report(report_data: dict[str, Any]) -> str:
         lines.append(f"build time of the 1024-env model (EnvConfig()): {build_1024:.2f} s")
     mem = report_data["memory"]
     if "error" in mem:
-        lines.append(f"memory probe FAILED: {mem['error']}")
+        lines.append(f"memory probe not run or FAILED: {mem['error']}")
     else:
         lines.append(
             f"memory (fresh subprocess, {mem['num_envs']} envs, tau={mem['tau']}, reset + "
@@ -471,6 +510,11 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         help="also cProfile BatchedPursuit.step at 1024 envs and PursuitEnv.step",
     )
     p.add_argument("--no-physical", action="store_true", help="skip the physical mode and VMAS")
+    p.add_argument(
+        "--physical-only",
+        action="store_true",
+        help="only the physical mode, its MuJoCo floors and VMAS (and their memory probe)",
+    )
     p.add_argument("--memory-probe", choices=["grid", *PHYSICAL], help=argparse.SUPPRESS)
     return p.parse_args(argv)
 
@@ -499,15 +543,16 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
         print(f"  {k}: {v}", flush=True)
 
     benches: list[Bench] = []
-    for n in BATCHED_SIZES:
+    for n in () if args.physical_only else BATCHED_SIZES:
         key = f"batched_{n}"
         print(f"building BatchedPursuit({n}) ...", flush=True)
         benches.append(make_batched(n, steps[key], warm(key), args.seed))
-    print("building PursuitEnv ...", flush=True)
-    benches.append(make_pursuit_env(steps["pursuit_env"], warm("pursuit_env"), args.seed))
     sisl_skipped = None
-    if args.no_sisl:
-        sisl_skipped = "--no-sisl given"
+    if not args.physical_only:
+        print("building PursuitEnv ...", flush=True)
+        benches.append(make_pursuit_env(steps["pursuit_env"], warm("pursuit_env"), args.seed))
+    if args.no_sisl or args.physical_only:
+        sisl_skipped = "--no-sisl given" if args.no_sisl else "--physical-only given"
     else:
         print("building SISL pursuit_v6 ...", flush=True)
         try:
@@ -530,21 +575,27 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
         try:
             benches.append(make_vmas_bench(steps["vmas_1024"], warm("vmas_1024"), args.seed))
         except ImportError as exc:
-            vmas_skipped = f"{exc} (install it with `pip install -e \".[bench]\"`)"
+            vmas_skipped = f'{exc} (install it with `pip install -e ".[bench]"`)'
             print(f"VMAS peer SKIPPED: {vmas_skipped}", flush=True)
 
     for b in benches:
         b.warmup()
     for r in range(repeats):
         for b in benches:
+            if b.mujoco_timer:
+                b.mujoco_timer()
             b.seconds.append(b.run())
+            if b.mujoco_timer:
+                b.mujoco_s.append(b.mujoco_timer())
             rate = b.num_envs * b.steps / b.seconds[-1]
             print(f"  repeat {r + 1}/{repeats} {b.name}: {rate:,.0f} env-steps/s", flush=True)
     results = {b.key: b.summary() for b in benches}
     del benches  # free the 1024-env model before the probe and the profile
 
-    print("memory probe (subprocess) ...", flush=True)
-    memory = run_memory_probe()
+    memory = {"error": "--physical-only given"}
+    if not args.physical_only:
+        print("memory probe (subprocess) ...", flush=True)
+        memory = run_memory_probe()
     memory_physical = None
     if not args.no_physical:
         print("memory probe, physical mode with obstacles (subprocess) ...", flush=True)
@@ -566,7 +617,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
         "sisl_kwargs": SISL_KWARGS,
         "sisl_skipped": sisl_skipped,
         "results": results,
-        "build_s_1024": results["batched_1024"]["build_s"],
+        "build_s_1024": results.get("batched_1024", {}).get("build_s"),
         "memory": memory,
         "memory_physical": memory_physical,
         "vmas_skipped": vmas_skipped,
@@ -574,7 +625,8 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
         "profile_pursuit_env": profile_env,
         "main_process_mb": proc_status_mb(),
     }
-    data["targets"] = evaluate(results, memory) + evaluate_physical(results, memory_physical)
+    grid_targets = [] if args.physical_only else evaluate(results, memory)
+    data["targets"] = grid_targets + evaluate_physical(results, memory_physical)
     return emit(data, report(data), args.json)
 
 
