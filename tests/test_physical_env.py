@@ -5,6 +5,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from tiny import tiny_preset
 
 from crs_mujoco.game import core
 from crs_mujoco.game.config import EnvConfig
@@ -34,9 +35,7 @@ def moves(env, pursuers, evaders):
 
 @pytest.mark.parametrize("substeps", [6, 20])
 @pytest.mark.parametrize("offset, caught", [(0.0, True), (0.49, True), (0.51, False)])
-def test_capture_counts_crossing_paths_within_capture_radius_at_a_substep(
-    offset, caught, substeps
-):
+def test_capture_counts_crossing_paths_within_capture_radius_at_a_substep(offset, caught, substeps):
     """Head on at 2 m/s each, 3 m apart: after the step the two have crossed (1 m apart
     again, pursuer east of the evader), so only the substeps see them meet; the pair's
     closest approach is their lateral offset. With 6 substeps no substep ends nearer
@@ -337,33 +336,17 @@ def test_physical_logs_keep_float_positions_and_obstacles_and_verify_exactly(tmp
     assert [d.what for d in found] == ["obstacles"] and found[0].t == 0
 
 
-PHYSICAL_RUN = """\
-[env]
+PHYSICAL_RUN = tiny_preset(
+    """
 dynamics = "physical"
 boundary = "wall"
 obstacles = "random:3"
 arena_size = [30, 30]
 max_steps = 20
 scenario = 2
-
-[dqn]
-hidden = [16]
-batch_size = 8
-buffer_size = 200
-learning_starts = 20
-target_sync = 10
-eps_decay_episodes = 4
-
-[run]
-pursuer_policy = "crs-dqn"
-evader_policy = "crs-dqn"
-train_episodes = 4
-test_episodes = 3
-seeds = [0, 1]
-device = "cpu"
-torch_threads = 1
-checkpoint_every = 1
-"""
+""",
+    evader="crs-dqn",
+)
 
 
 def test_a_killed_physical_training_finishes_exactly_as_an_uninterrupted_one(tmp_path):

@@ -18,6 +18,7 @@ from pathlib import Path
 
 import pytest
 import torch
+from tiny import tiny_preset
 
 from crs_mujoco.cli import main
 from crs_mujoco.experiments import checkpoints, runs
@@ -28,31 +29,13 @@ from crs_mujoco.learn.dqn import DQNLearner, SideLearner
 from crs_mujoco.learn.run import RunConfig
 from crs_mujoco.learn.trainer import Trainer
 
-TINY = """\
-[env]
+TINY_ENV = """\
 arena_size = [30, 30]
 max_steps = 20
 boundary = "wall"
 pursuer_mask = "halfplane"
 evader_mask = "halfplane"
 n_pursuers = {n_pursuers}
-
-[dqn]
-hidden = [16]
-batch_size = 8
-buffer_size = 200
-learning_starts = 20
-target_sync = 10
-eps_decay_episodes = 4
-
-[run]
-pursuer_policy = "crs-dqn"
-evader_policy = "{evader}"
-train_episodes = 4
-test_episodes = 3
-seeds = [0, 1]
-device = "cpu"
-checkpoint_every = 1
 """
 SUMMARY_KEYS = ("success_rate", "success_ci95", "mean_steps", "mean_steps_ci95", "exit_rate")
 
@@ -68,7 +51,7 @@ def _one_torch_thread():
 
 def write_preset(folder: Path, n_pursuers: int = 2, evader: str = "rule") -> Path:
     path = folder / f"tiny-{n_pursuers}p-{evader}.toml"
-    path.write_text(TINY.format(n_pursuers=n_pursuers, evader=evader))
+    path.write_text(tiny_preset(TINY_ENV.format(n_pursuers=n_pursuers), evader))
     return path
 
 
