@@ -17,7 +17,7 @@ as there):
  6 distances are sqrt of exact integer sums; target choice compares integer squares.
  7 a pursuer on its aim point has v = 0 -> hover only.
  8 paper observation: own position then the opponents only; paper+regime appends
-   (fresh, delayed) flags per evader for pursuers.
+   (fresh, delayed, stale) flags and the age / 10 per evader for pursuers.
  9 termination beats truncation.
 12 out-of-play agents: observation encoded from where they left, hover-only mask.
 """
@@ -282,7 +282,8 @@ class RefEnv:
             vec += [pos[0] / cfg.L, pos[1] / cfg.W]
         if cfg.observation == "paper+regime":
             for k in range(cfg.n_evaders):
-                vec += [float(regimes[k] == FRESH), float(regimes[k] == DELAYED)]
+                age = {FRESH: 0, DELAYED: cfg.tau}.get(regimes[k], 0)  # the paper's channel
+                vec += [float(regimes[k] == FRESH), float(regimes[k] == DELAYED), 0.0, age / 10]
         return vec
 
     def evader_obs(self, k: int) -> list[float]:

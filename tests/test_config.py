@@ -316,7 +316,7 @@ def test_obs_dims():
     assert cfg.pursuer_obs_dim == 2 + 2 * 2
     assert cfg.evader_obs_dim == 2 + 2 * 3
     regime = dataclasses.replace(cfg, observation="paper+regime")
-    assert regime.pursuer_obs_dim == 2 + 2 * 2 + 2 * 2
+    assert regime.pursuer_obs_dim == 2 + 2 * 2 + 4 * 2
     assert regime.evader_obs_dim == 2 + 2 * 3
     assert EnvConfig().pursuer_obs_dim == 4
     assert EnvConfig().evader_obs_dim == 6

@@ -14,7 +14,9 @@ from crs_mujoco.learn.trainer import Trainer
 
 BOTH = RunConfig(
     env=EnvConfig(arena_size=(20, 20), rc=5.0, rd=10.0, max_steps=25, boundary="wall"),
-    dqn=DQNConfig(hidden=(8,), buffer_size=300, batch_size=8, learning_starts=20, eps_decay_episodes=3),
+    dqn=DQNConfig(
+        hidden=(8,), buffer_size=300, batch_size=8, learning_starts=20, eps_decay_episodes=3
+    ),
     pursuer_policy="crs-dqn",
     evader_policy="crs-dqn",
     train_episodes=4,
@@ -57,9 +59,13 @@ def test_the_pairing_equals_a_separate_evaluation_of_the_frozen_networks():
     trainer = _finished(BOTH)
     games = crossplay_records(trainer)["learned-vs-rule"]
     alone = Trainer(
-        dataclasses.replace(BOTH, evader_policy="rule", train_episodes=0, frozen=("pursuer", "evader"))
+        dataclasses.replace(
+            BOTH, evader_policy="rule", train_episodes=0, frozen=("pursuer", "evader")
+        )
     )
-    alone.sides["pursuer"].learner.load_policy_state(trainer.sides["pursuer"].learner.policy_state())
+    alone.sides["pursuer"].learner.load_policy_state(
+        trainer.sides["pursuer"].learner.policy_state()
+    )
     while alone.advance():
         pass
     for k in range(trainer.K):

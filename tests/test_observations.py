@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from crs_mujoco.game.config import EnvConfig
 from crs_mujoco.game.observations import evader_observation, pursuer_observation
-from crs_mujoco.game.sensor import DELAYED, FRESH, MISSING, perceive
+from crs_mujoco.game.sensor import DELAYED, FRESH, MISSING, STALE, perceive
 
 
 def f32(values) -> list[float]:
@@ -42,11 +43,24 @@ def test_pursuer_paper_regime_appends_flags_per_evader():
     own = np.array([[[10, 10]]])
     perceived = np.array([[[[20, 10], [10, 10], [12, 14]]]])
     regime = np.array([[[DELAYED, MISSING, FRESH]]], dtype=np.int8)
-    obs = pursuer_observation(own, perceived, regime, (40, 20), "paper+regime")
+    age = np.array([[[5, -1, 0]]])
+    obs = pursuer_observation(own, perceived, regime, (40, 20), "paper+regime", age=age)
     assert obs.dtype == np.float32
     positions = [10 / 40, 10 / 20, 20 / 40, 10 / 20, 10 / 40, 10 / 20, 12 / 40, 14 / 20]
-    flags = [0, 1, 0, 0, 1, 0]  # (fresh, delayed) for delayed, missing, fresh
+    # (fresh, delayed, stale, age / 10) for delayed (age 5), missing, fresh
+    flags = [0, 1, 0, 0.5, 0, 0, 0, 0, 1, 0, 0, 0]
     assert obs.tolist() == [[f32(positions + flags)]]
+    stale = pursuer_observation(
+        own,
+        perceived,
+        np.array([[[STALE, MISSING, FRESH]]], np.int8),
+        (40, 20),
+        "paper+regime",
+        age=np.array([[[7, -1, 0]]]),
+    )
+    assert stale.tolist()[0][0][8:12] == f32([0, 0, 1, 0.7])
+    with pytest.raises(ValueError, match="age"):
+        pursuer_observation(own, perceived, regime, (40, 20), "paper+regime")
     plain = pursuer_observation(own, perceived, regime, (40, 20), "paper")
     assert plain.tolist() == [[f32(positions)]]
 
@@ -62,12 +76,15 @@ def test_pursuer_observation_through_the_sensor_pads_missing_with_own():
     hist[0, 2 % 2] = [[18, 18], [10, 33]]  # time 2 = t - tau
     res = perceive(pursuers, evaders, np.ones((1, 2), bool), hist, np.array([3]), 10.0, 20.0, 1)
     assert res.regime.tolist() == [[[FRESH, MISSING], [DELAYED, MISSING]]]
-    obs = pursuer_observation(pursuers, res.position, res.regime, (50, 40), "paper+regime")
+    obs = pursuer_observation(
+        pursuers, res.position, res.regime, (50, 40), "paper+regime", age=res.age
+    )
+    assert res.age.tolist() == [[[0, -1], [1, -1]]]
     assert obs[0, 0].tolist() == f32(
-        [10 / 50, 10 / 40, 16 / 50, 18 / 40, 10 / 50, 10 / 40, 1, 0, 0, 0]
+        [10 / 50, 10 / 40, 16 / 50, 18 / 40, 10 / 50, 10 / 40, 1, 0, 0, 0, 0, 0, 0, 0]
     )
     assert obs[0, 1].tolist() == f32(
-        [30 / 50, 10 / 40, 18 / 50, 18 / 40, 30 / 50, 10 / 40, 0, 1, 0, 0]
+        [30 / 50, 10 / 40, 18 / 50, 18 / 40, 30 / 50, 10 / 40, 0, 1, 0, 0.1, 0, 0, 0, 0]
     )
 
 
@@ -100,7 +117,8 @@ def test_lengths_match_config_obs_dims():
         own_p = np.ones((2, 3, 2), dtype=np.int64)
         perceived = np.ones((2, 3, 2, 2), dtype=np.int64)
         regime = np.zeros((2, 3, 2), dtype=np.int8)
-        p = pursuer_observation(own_p, perceived, regime, cfg.arena_size, cfg.observation)
+        age = np.zeros((2, 3, 2), dtype=np.int64)
+        p = pursuer_observation(own_p, perceived, regime, cfg.arena_size, cfg.observation, age=age)
         e = evader_observation(
             np.ones((2, 2, 2), np.int64), own_p, np.ones((2, 3), bool), cfg.arena_size
         )

@@ -46,9 +46,12 @@ raise SystemExit(1 if bad else 0)
 
 
 def test_every_package_of_the_source_tree_is_listed_for_the_wheel():
-    listed = set(tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"])
+    listed = set(
+        tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"]
+    )
     found = {
-        ".".join(p.parent.relative_to(ROOT).parts) for p in (ROOT / "crs_mujoco").rglob("__init__.py")
+        ".".join(p.parent.relative_to(ROOT).parts)
+        for p in (ROOT / "crs_mujoco").rglob("__init__.py")
     }
     assert found <= listed, f"packages missing from pyproject.toml: {sorted(found - listed)}"
     data = {"crs_mujoco.models", "crs_mujoco.presets", "crs_mujoco.layouts"}
@@ -57,7 +60,9 @@ def test_every_package_of_the_source_tree_is_listed_for_the_wheel():
 
 def test_the_data_files_are_found_and_typed_marker_ships():
     assert (resources.models_dir() / "arena.xml").is_file()
-    assert {"paper", "smoke", "walled", "delay"} <= {p.stem for p in resources.presets_dir().glob("*.toml")}
+    assert {"paper", "smoke", "walled", "delay"} <= {
+        p.stem for p in resources.presets_dir().glob("*.toml")
+    }
     assert resources.layout_path().is_file()
     assert (Path(crs_mujoco.__file__).parent / "py.typed").is_file()
     with pytest.raises(ValueError, match="unknown data kind 'maps'"):
@@ -66,7 +71,10 @@ def test_the_data_files_are_found_and_typed_marker_ships():
 
 def test_version_and_module_entry_point():
     out = subprocess.run(
-        [sys.executable, "-m", "crs_mujoco", "--version"], capture_output=True, text=True, check=True
+        [sys.executable, "-m", "crs_mujoco", "--version"],
+        capture_output=True,
+        text=True,
+        check=True,
     )
     assert out.stdout.strip() == f"crs-mujoco {crs_mujoco.__version__}"
     from importlib.metadata import version
@@ -83,10 +91,22 @@ def test_a_wheel_installed_elsewhere_trains_sweeps_and_plays(tmp_path):
     for name in ("pyproject.toml", "README.md", "LICENSE"):
         shutil.copy2(ROOT / name, source / name)
     for folder in ("crs_mujoco", "models", "train", "foxglove"):
-        shutil.copytree(ROOT / folder, source / folder, ignore=shutil.ignore_patterns("__pycache__"))
+        shutil.copytree(
+            ROOT / folder, source / folder, ignore=shutil.ignore_patterns("__pycache__")
+        )
     dist = tmp_path / "dist"
     subprocess.run(
-        [sys.executable, "-m", "pip", "wheel", "--no-deps", "--quiet", "-w", str(dist), str(source)],
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "wheel",
+            "--no-deps",
+            "--quiet",
+            "-w",
+            str(dist),
+            str(source),
+        ],
         check=True,
         cwd=tmp_path,
     )
@@ -116,7 +136,11 @@ def test_a_wheel_installed_elsewhere_trains_sweeps_and_plays(tmp_path):
 
     def run(*args: str) -> str:
         proc = subprocess.run(
-            [str(venv / "bin" / "crs-mujoco"), *args], cwd=work, env=env, capture_output=True, text=True
+            [str(venv / "bin" / "crs-mujoco"), *args],
+            cwd=work,
+            env=env,
+            capture_output=True,
+            text=True,
         )
         assert proc.returncode == 0, f"crs-mujoco {' '.join(args)}:\n{proc.stdout}\n{proc.stderr}"
         return proc.stdout
@@ -150,6 +174,10 @@ def test_a_wheel_installed_elsewhere_trains_sweeps_and_plays(tmp_path):
     )
     assert "pursuer_0" in out.stdout
     module = subprocess.run(
-        [str(python), "-m", "crs_mujoco", "--version"], cwd=work, env=env, capture_output=True, text=True
+        [str(python), "-m", "crs_mujoco", "--version"],
+        cwd=work,
+        env=env,
+        capture_output=True,
+        text=True,
     )
     assert module.returncode == 0 and crs_mujoco.__version__ in module.stdout

@@ -16,7 +16,9 @@ from crs_mujoco.learn.trainer import Trainer
 
 RUN = RunConfig(
     env=EnvConfig(arena_size=(20, 20), rc=5.0, rd=10.0, max_steps=20, boundary="wall"),
-    dqn=DQNConfig(hidden=(8,), buffer_size=200, batch_size=8, learning_starts=20, eps_decay_episodes=4),
+    dqn=DQNConfig(
+        hidden=(8,), buffer_size=200, batch_size=8, learning_starts=20, eps_decay_episodes=4
+    ),
     pursuer_policy="crs-dqn",
     evader_policy="rule",
     train_episodes=6,

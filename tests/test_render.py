@@ -209,7 +209,9 @@ def test_heading_markers_point_along_each_agents_last_move():
         c, row = where(tip)
         assert on[row, c].max() < 90 and off[row, c].max() > 150
     c, row = where((p1[0] + reach, p1[1]))
-    assert np.array_equal(on[row - 2 : row + 3, c - 2 : c + 3], off[row - 2 : row + 3, c - 2 : c + 3])
+    assert np.array_equal(
+        on[row - 2 : row + 3, c - 2 : c + 3], off[row - 2 : row + 3, c - 2 : c + 3]
+    )
 
 
 @pytest.mark.parametrize("camera", ["arena", "agents"])

@@ -55,8 +55,11 @@ def stale_trajectory(current, t, stale, tau):
 
 
 def test_regime_constants():
-    assert (FRESH, DELAYED, MISSING) == (0, 1, 2)
-    assert REGIME_NAMES == ("fresh", "delayed", "missing")
+    """Codes stay stable: the channel's STALE came after the paper's three."""
+    from crs_mujoco.game.sensor import STALE
+
+    assert (FRESH, DELAYED, MISSING, STALE) == (0, 1, 2, 3)
+    assert REGIME_NAMES == ("fresh", "delayed", "missing", "stale")
 
 
 def test_thresholds_axis_and_non_axis_points():

@@ -31,6 +31,7 @@ def _dynamics(config) -> str:
         return ""
     return f", dynamics=physical, obstacles={config.obstacles}"
 
+
 def cmd_rollout(args: argparse.Namespace) -> Path | None:
     from crs_mujoco.experiments.rollout import envs_used, fixed_policy, play
 

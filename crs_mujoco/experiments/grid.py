@@ -105,6 +105,8 @@ def parse_settings(spec: str | Sequence[str]) -> list[str]:
     if not chosen:
         raise ValueError("no setting given: expected names among " + ", ".join(SETTINGS))
     return [name for name in SETTINGS if name in chosen]
+
+
 ALL_PRESETS = ("r0", "effectiveness", "delay", "radius", "ratio")
 """`all`: the presets of the paper's Figs. 5-14."""
 GRID_KEYS = ("experiment", "figures")
@@ -116,7 +118,6 @@ MAX_RUNS = 220
 """Runs per Trainer (the batch size measured in benchmarks/train_throughput.py)."""
 ID_EXCLUDED = ("seeds", "device", "torch_threads", "checkpoint_every")
 """RunConfig fields that do not define a cell (where and how fast it runs)."""
-
 
 
 # -- presets and grids ----------------------------------------------------------------
@@ -167,13 +168,36 @@ def _canonical(value: Any) -> Any:
 
 ID_FIELDS_V1 = {
     "env": (
-        "arena_size", "boundary", "dynamics", "evader_mask", "max_steps", "n_evaders",
-        "n_pursuers", "observation", "physics_substeps", "pursuer_mask", "r0", "rc", "rd",
-        "scenario", "tau",
+        "arena_size",
+        "boundary",
+        "dynamics",
+        "evader_mask",
+        "max_steps",
+        "n_evaders",
+        "n_pursuers",
+        "observation",
+        "physics_substeps",
+        "pursuer_mask",
+        "r0",
+        "rc",
+        "rd",
+        "scenario",
+        "tau",
     ),
     "dqn": (
-        "adam_eps", "batch_size", "buffer_size", "double", "eps_decay_episodes", "eps_end",
-        "eps_start", "gamma", "hidden", "learning_starts", "loss", "lr", "share_network",
+        "adam_eps",
+        "batch_size",
+        "buffer_size",
+        "double",
+        "eps_decay_episodes",
+        "eps_end",
+        "eps_start",
+        "gamma",
+        "hidden",
+        "learning_starts",
+        "loss",
+        "lr",
+        "share_network",
         "target_sync",
     ),
 }

@@ -36,6 +36,10 @@ PHYSICAL_DEFAULTS = {
 }
 """The knobs of the physical mode and their defaults; grid mode refuses other values."""
 INVALID_MOVES_MODES = ("execute", "hover", "error")
+TAU_DISTS = ("fixed", "uniform", "geometric")
+"""How the delay of a report in the delayed band is drawn (docs/rules.md: Communication channel)."""
+GEOMETRIC_CAP_DEFAULT = 3
+"""`tau_dist='geometric'` without `tau_max` caps the delay at this many times tau."""
 SCENARIOS = (1, 2)
 
 
@@ -125,10 +129,11 @@ class EnvConfig:
     (docs/rules.md: Physical mode)."""
     observation: str = "paper"
     """Observation encoding: 'paper' (positions / arena size), 'paper+regime' (plus a
-    pursuer's regimes) or 'paper+velocity' (plus the agent's own velocity; physical mode)."""
+    pursuer's regime and age of each perceived position) or 'paper+velocity' (plus the
+    agent's own velocity; physical mode)."""
     physics_substeps: int | None = None
     """MuJoCo steps per control step (each timestep/substeps seconds long); None: the
-    mode's default (`SUBSTEPS_DEFAULT`: 1 in grid mode, 20 in physical mode)."""
+    mode's default (`SUBSTEPS_DEFAULT`: 1 in grid mode, 10 in physical mode)."""
     invalid_moves: str = "execute"
     """A move the agent's action mask forbids: 'execute' it (the paper's masks only guide
     the policy), replace it by 'hover', or raise an 'error' naming agent, env, move and
@@ -151,6 +156,21 @@ class EnvConfig:
     """Physical mode: the evaders' force limit per axis, newtons."""
     agent_contacts: bool = True
     """Physical mode: agents collide with each other (always with walls and obstacles)."""
+    tau_dist: str = "fixed"
+    """The delay of a report in the delayed band, drawn per link and step (docs/rules.md:
+    Communication channel): 'fixed' (tau), 'uniform' (tau_min..tau) or 'geometric'
+    (tau_min plus a geometric number of steps, mean tau, capped at tau_max)."""
+    tau_min: int = 1
+    """The shortest delay 'uniform' and 'geometric' draw, steps ('fixed' ignores it)."""
+    tau_max: int | None = None
+    """'geometric': the longest delay, steps (None: 3 tau); the other modes ignore it."""
+    packet_loss: float = 0.0
+    """Probability in [0, 1) that a step's report of a link in the delayed band is lost."""
+    loss_in_fresh: bool = False
+    """Reports of the fresh band are lost with probability `packet_loss` too."""
+    max_report_age: int = 0
+    """For how many steps after it arrived a link's newest report is still perceived when
+    no new one comes (the link is then 'stale'); 0: stale is missing, as in the paper."""
 
     def __post_init__(self) -> None:
         size = self.arena_size
@@ -197,7 +217,35 @@ class EnvConfig:
             if value not in allowed:
                 _fail(name, value, f"expected one of {allowed}")
         self._check_physical()
+        self._check_channel()
         self._check_start_positions_fit()
+
+    def _check_channel(self) -> None:
+        """The channel's knobs (docs/rules.md: Communication channel)."""
+        if self.tau_dist not in TAU_DISTS:
+            _fail("tau_dist", self.tau_dist, f"expected one of {TAU_DISTS}")
+        for name in ("tau_min", "max_report_age"):
+            value = getattr(self, name)
+            if not _is_int(value) or value < 0:
+                _fail(name, value, "expected an integer >= 0 (control steps)")
+        if self.tau_dist != "fixed" and self.tau_min > self.tau:
+            _fail(
+                "tau_min",
+                self.tau_min,
+                f"expected tau_min <= tau ({self.tau}) with tau_dist={self.tau_dist!r}",
+            )
+        if self.tau_max is not None and (not _is_int(self.tau_max) or self.tau_max < self.tau):
+            _fail(
+                "tau_max",
+                self.tau_max,
+                f"expected an integer >= tau ({self.tau}), or None ({GEOMETRIC_CAP_DEFAULT} tau)",
+            )
+        loss = self.packet_loss
+        if not _is_real(loss) or not 0 <= loss < 1:
+            _fail("packet_loss", loss, "expected a probability in [0, 1)")
+        object.__setattr__(self, "packet_loss", float(loss))
+        if not isinstance(self.loss_in_fresh, bool):
+            _fail("loss_in_fresh", self.loss_in_fresh, "expected True or False")
 
     def _check_physical(self) -> None:
         """The physical knobs (docs/rules.md: Physical mode); grid mode takes their defaults."""
@@ -292,16 +340,25 @@ class EnvConfig:
         return (self.rd - self.rc) / self.rc
 
     @property
+    def max_delay(self) -> int:
+        """The longest delay the channel can draw, steps: tau_max (None: 3 tau) for
+        'geometric', tau otherwise."""
+        if self.tau_dist != "geometric":
+            return self.tau
+        return GEOMETRIC_CAP_DEFAULT * self.tau if self.tau_max is None else self.tau_max
+
+    @property
     def history_len(self) -> int:
-        """tau + 1: how many past evader positions the sensor ring buffer keeps."""
-        return self.tau + 1
+        """max_delay + 1 (tau + 1 by default): how many past evader positions the sensor
+        ring buffer keeps."""
+        return self.max_delay + 1
 
     @property
     def pursuer_obs_dim(self) -> int:
         """Length of a pursuer's observation vector."""
         dim = 2 * (1 + self.n_evaders)
         if self.observation == "paper+regime":
-            dim += 2 * self.n_evaders
+            dim += 4 * self.n_evaders  # observations.REGIME_FEATURES
         if self.observation == "paper+velocity":
             dim += 2
         return dim

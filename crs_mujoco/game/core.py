@@ -26,6 +26,7 @@ reads the line of sight the shell's ray casts found (`State.sight`).
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -82,6 +83,21 @@ class State:
     sight: np.ndarray | None = None
     """(B, NP, NE) bool: pursuer i's line of sight to evader k is clear (physical mode with
     obstacles and occlusion); None: nothing blocks."""
+    report_position: np.ndarray | None = None
+    """The channel's memory (`sensor.Reports`), while some env keeps stale reports
+    (`max_report_age` > 0), as of time t (this step's reports in it); None otherwise:
+    (B, NP, NE, 2) the newest report's position."""
+    report_time: np.ndarray | None = None
+    """(B, NP, NE) int64: when that position was true."""
+    report_arrival: np.ndarray | None = None
+    """(B, NP, NE) int64: the step it arrived (-1: none)."""
+
+    @property
+    def reports(self) -> sensor.Reports | None:
+        """The channel's memory as one `sensor.Reports`, or None."""
+        if self.report_position is None:
+            return None
+        return sensor.Reports(self.report_position, self.report_time, self.report_arrival)
 
     @property
     def num_envs(self) -> int:
@@ -178,6 +194,16 @@ def initial_state(
     history = np.broadcast_to(
         evader_pos[:, None], (B, params.history_len, config.n_evaders, 2)
     ).copy()
+    key = np.zeros((B, 2), np.uint32) if key is None else np.asarray(key, np.uint32).copy()
+    sight = None if sight is None else np.asarray(sight, dtype=bool).copy()
+    reports = None
+    if sensor.keeps_reports(params):  # the reports of t = 0 arrive at once
+        t0 = np.zeros(B, dtype=np.int64)
+        in_play = np.ones((B, config.n_evaders), dtype=bool)
+        none_yet = sensor.no_reports(pursuer_pos, config.n_evaders)
+        reports = _perceive(
+            params, key, pursuer_pos, evader_pos, in_play, history, t0, sight, none_yet
+        ).reports
     return State(
         t=np.zeros(B, dtype=np.int64),
         pursuer_pos=pursuer_pos,
@@ -188,16 +214,35 @@ def initial_state(
         evader_captured=np.zeros((B, config.n_evaders), dtype=bool),
         evader_exited=np.zeros((B, config.n_evaders), dtype=bool),
         pursuer_exited=np.zeros((B, config.n_pursuers), dtype=bool),
-        key=np.zeros((B, 2), np.uint32) if key is None else np.asarray(key, np.uint32).copy(),
+        key=key,
         pursuer_vel=np.zeros_like(pursuer_pos) if config.physical else None,
         evader_vel=np.zeros_like(evader_pos) if config.physical else None,
-        sight=None if sight is None else np.asarray(sight, dtype=bool).copy(),
+        sight=sight,
+        **_report_fields(reports),
     )
+
+
+def _report_fields(reports: sensor.Reports | None) -> dict:
+    """State's report_* fields of `reports` (all None for None)."""
+    if reports is None:
+        return {"report_position": None, "report_time": None, "report_arrival": None}
+    return {
+        "report_position": reports.position,
+        "report_time": reports.time,
+        "report_arrival": reports.arrival,
+    }
 
 
 def reset_where(state: State, where: np.ndarray, fresh: State) -> State:
     """Replace the envs selected by `where` ((B,) bool) with `fresh` (a State of those envs)."""
     out = {}
+    if state.report_position is not None and fresh.report_position is None:
+        # the fresh envs keep no stale reports (others of the batch do): their memory
+        # is never read, so it starts empty
+        n_evaders = fresh.evader_pos.shape[1]
+        fresh = dataclasses.replace(
+            fresh, **_report_fields(sensor.no_reports(fresh.pursuer_pos, n_evaders))
+        )
     for name in State.__dataclass_fields__:
         old = getattr(state, name)
         if old is None:  # a field of the other mode: None in every state of the batch
@@ -218,10 +263,11 @@ def _perceive(
     history: np.ndarray,
     t: np.ndarray,
     sight: np.ndarray | None = None,
+    reports: sensor.Reports | None = None,
 ) -> Perception:
     """The batch's sensor model at time t, with the line of sight (`sight`, from the
-    physical shell, else the arena's) and, for a model that draws, step t's uniforms
-    from each episode's stream."""
+    physical shell, else the arena's), the channel's memory (`reports`) and, for a model
+    that draws, step t's uniforms from each episode's stream."""
     model = sensor.model_for(params)
     visible = sight
     if visible is None:
@@ -232,7 +278,7 @@ def _perceive(
         noise = streams.uniforms(key, t, streams.SENSOR, NP * NE * model.draws)
         noise = noise.reshape(B, NP, NE, model.draws)
     return model.perceive(
-        params, pursuer_pos, evader_pos, evader_in_play, history, t, visible, noise
+        params, pursuer_pos, evader_pos, evader_in_play, history, t, visible, noise, reports
     )
 
 
@@ -250,6 +296,7 @@ def perceive_state(
         state.history,
         state.t,
         state.sight,
+        state.reports,
     )
 
 
@@ -294,7 +341,11 @@ def observe(
                 np.where(gone, MISSING, perception.regime).astype(np.int8, copy=False),
                 np.where(gone[..., None], state.pursuer_pos[:, :, None, :], perception.position),
                 np.where(gone, np.inf, perception.distance),
+                np.where(gone, -1, perception.age),
+                perception.reports,
             )
+    if perception.reports is not None:  # the channel's memory lives in the state
+        perception = perception._replace(reports=None)
     p_aim = masks.pursuer_aim(state.pursuer_pos, perception.position, perception.distance)
     pursuers_seen = state.pursuer_in_play  # (B, NP), or (B, NE, NP) when evaders are occluded
     if config.occlude_evaders and state.sight is not None:
@@ -316,6 +367,7 @@ def observe(
             config.arena_size,
             config.observation,
             state.pursuer_vel,
+            perception.age,
         ),
         pursuer_mask=p_mask,
         evader=evader_observation(
@@ -427,7 +479,9 @@ def transition(
 
     # 3. Shaping from the new positions of everyone who moved (docs/rules.md: statuses changed in
     # this step remove nobody from this computation).
-    perception = _perceive(params, state.key, p_pos, e_pos, e_moved, history, t, sight)
+    perception = _perceive(
+        params, state.key, p_pos, e_pos, e_moved, history, t, sight, state.reports
+    )
     dp, any_seen = _mean_over(perception.distance, perception.regime != MISSING)
     true_d = sensor.distance(e_pos[:, :, None, :], p_pos[:, None, :, :])  # (B, NE, NP)
     de, any_mover = _mean_over(true_d, p_moved[:, None, :])
@@ -493,6 +547,7 @@ def transition(
         pursuer_vel=None if physics is None else physics.pursuer_vel,
         evader_vel=None if physics is None else physics.evader_vel,
         sight=sight,
+        **_report_fields(perception.reports),
     )
     left = moved & ~in_play
     out = Transition(

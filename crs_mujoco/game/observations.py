@@ -4,8 +4,10 @@
 by the arena size (x / L, y / W). A pursuer's others are the evaders, in index order,
 a missing one padded with the pursuer's own position; an evader's others are the
 pursuers, one out of play (or out of sight, with `occlude_evaders`) padded with the
-evader's own position. 'paper+regime' appends, for a pursuer, two flags per evader:
-(fresh, delayed). 'paper+velocity' (physical mode) appends every agent's own velocity,
+evader's own position. 'paper+regime' appends, for a pursuer, four numbers per evader:
+the flags (fresh, delayed, stale) and the perceived position's age in steps divided by
+`AGE_SCALE` (0 where missing, when all three flags are 0). 'paper+velocity' (physical
+mode) appends every agent's own velocity,
 cells per control step divided by the longest move (`MAX_MOVE`, 2), so in [-1, 1]
 while the body moves no faster than it is ever commanded to.
 
@@ -22,7 +24,12 @@ import functools
 import numpy as np
 
 from crs_mujoco.game.moves import MAX_MOVE
-from crs_mujoco.game.sensor import DELAYED, FRESH
+from crs_mujoco.game.sensor import DELAYED, FRESH, STALE
+
+AGE_SCALE = 10.0
+"""'paper+regime' divides ages by this many steps (the paper's longest delay)."""
+REGIME_FEATURES = 4
+"""'paper+regime' numbers per evader: fresh, delayed, stale flags and the scaled age."""
 
 
 @functools.lru_cache(maxsize=64)
@@ -52,15 +59,20 @@ def pursuer_observation(
     arena_size,
     mode: str,
     velocity: np.ndarray | None = None,
+    age: np.ndarray | None = None,
 ) -> np.ndarray:
     """own_pos: (B, NP, 2) int64 (float64 metres in the physical mode); perceived_pos:
     (B, NP, NE, 2) (own where missing); regime: (B, NP, NE) int8; velocity: (B, NP, 2)
-    cells per step, appended under 'paper+velocity'. Returns (B, NP, D) float32."""
+    cells per step, appended under 'paper+velocity'; age: (B, NP, NE) int64 steps (-1
+    missing), needed by 'paper+regime'. Returns (B, NP, D) float32."""
     out = _encode(np.concatenate([own_pos[:, :, None], perceived_pos], axis=2), arena_size)
     if mode == "paper+regime":
+        if age is None:
+            raise ValueError("observation 'paper+regime' needs the perceived positions' age")
         B, NP = own_pos.shape[:2]
-        flags = np.stack([regime == FRESH, regime == DELAYED], -1).reshape(B, NP, -1)
-        out = np.concatenate([out, flags.astype(np.float32)], axis=-1)
+        scaled = np.maximum(age, 0) / AGE_SCALE
+        features = np.stack([regime == FRESH, regime == DELAYED, regime == STALE, scaled], -1)
+        out = np.concatenate([out, features.astype(np.float32).reshape(B, NP, -1)], axis=-1)
     return _with_velocity(out, velocity if mode == "paper+velocity" else None)
 
 

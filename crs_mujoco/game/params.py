@@ -61,6 +61,13 @@ class Params:
     boundary: str | tuple[str, ...] = per_env(str)
     pursuer_mask: str | tuple[str, ...] = per_env(str)
     evader_mask: str | tuple[str, ...] = per_env(str)
+    tau_dist: str | tuple[str, ...] = per_env(str)
+    tau_min: int | np.ndarray = per_env(np.int64)
+    max_delay: int | np.ndarray = per_env(np.int64)
+    """EnvConfig.max_delay (tau_max resolved)."""
+    packet_loss: float | np.ndarray = per_env(np.float64)
+    loss_in_fresh: bool | np.ndarray = per_env(np.bool_)
+    max_report_age: int | np.ndarray = per_env(np.int64)
 
     @property
     def uniform(self) -> bool:
@@ -113,7 +120,11 @@ class Params:
 
 
 PER_ENV_FIELDS = tuple(f.name for f in dataclasses.fields(Params) if "dtype" in f.metadata)
-"""The EnvConfig fields that may differ between the envs of one batch."""
+"""The EnvConfig fields (and `max_delay`, the property `tau_max` is read through) that
+may differ between the envs of one batch."""
+DERIVED_FIELDS = {"max_delay": ("tau_dist", "tau", "tau_max")}
+"""Per-env values computed from EnvConfig fields (EnvConfig properties), by what they
+read: `tau_max` reaches a batch only through `max_delay`."""
 _DTYPES = {f.name: f.metadata["dtype"] for f in dataclasses.fields(Params) if "dtype" in f.metadata}
 
 

@@ -12,6 +12,13 @@ positions:
 Evaders are not constrained: they perceive every pursuer in play exactly. A link the
 arena blocks (`Arena.line_of_sight`; an open arena blocks nothing) is MISSING.
 
+The communication channel (docs/rules.md: Communication channel; `ChannelSensor`)
+generalises the table: the delay d of a delayed report is drawn per link and step
+(`tau_dist`), a report may be lost (`packet_loss`), and a link without a report this
+step is STALE (3) while its newest report arrived at most `max_report_age` steps ago:
+the pursuer perceives that report's position, `age` = d + the steps since it arrived.
+With the defaults (fixed delay, no loss, no stale reports) it is the table above.
+
 The core asks `model_for(params)` for the sensor model of a batch. A model may draw
 randomness (`SensorModel.draws` uniforms per link and step): the core hands it the
 step's draws from the episode's own stream (`game.streams`), so that an episode replays
@@ -20,6 +27,7 @@ exactly from its seed and actions. The paper's sensor (`PaperSensor`) draws noth
 
 from __future__ import annotations
 
+import functools
 from typing import NamedTuple, Protocol
 
 import numpy as np
@@ -30,21 +38,50 @@ from crs_mujoco.game.params import Params
 FRESH = 0
 DELAYED = 1
 MISSING = 2
-REGIMES = ("fresh", "delayed", "missing")
+STALE = 3
+REGIMES = ("fresh", "delayed", "missing", "stale")
 """Regime names indexed by code (`REGIMES[FRESH] == "fresh"`); codes stay stable."""
 REGIME_NAMES = REGIMES
 """The same tuple, under its older name."""
+
+
+class Reports(NamedTuple):
+    """The newest report each pursuer received of each evader (the channel's memory, kept
+    in the game state while some env keeps stale reports)."""
+
+    position: np.ndarray
+    """(B, NP, NE, 2): the reported position (cells; metres in the physical mode)."""
+    time: np.ndarray
+    """(B, NP, NE) int64: the step at which the reported position was true."""
+    arrival: np.ndarray
+    """(B, NP, NE) int64: the step the report arrived; -1 for none (or an evader out of play)."""
+
+
+def no_reports(pursuer_pos: np.ndarray, n_evaders: int) -> Reports:
+    """Reports of a batch before any arrived (pursuer_pos: (B, NP, 2))."""
+    B, NP = pursuer_pos.shape[:2]
+    return Reports(
+        np.broadcast_to(pursuer_pos[:, :, None], (B, NP, n_evaders, 2)).copy(),
+        np.zeros((B, NP, n_evaders), dtype=np.int64),
+        np.full((B, NP, n_evaders), -1, dtype=np.int64),
+    )
 
 
 class Perception(NamedTuple):
     """What each pursuer perceives of each evader."""
 
     regime: np.ndarray
-    """(B, NP, NE) int8: FRESH, DELAYED or MISSING."""
+    """(B, NP, NE) int8: FRESH, DELAYED, MISSING or STALE."""
     position: np.ndarray
     """(B, NP, NE, 2) int64, cells: perceived position (the pursuer's own where MISSING)."""
     distance: np.ndarray
     """(B, NP, NE) float64, cells: distance to the perceived position (inf where MISSING)."""
+    age: np.ndarray | None = None
+    """(B, NP, NE) int64: steps since the perceived position was true (0 fresh, the
+    delay when delayed, the delay plus the steps since arrival when stale; -1 missing).
+    None only in a perception unpickled from a snapshot older than ages (`paper_age`)."""
+    reports: Reports | None = None
+    """The channel's memory after this step's reports (None: no env keeps stale reports)."""
 
 
 def distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -96,12 +133,18 @@ def perceive(
     # The distance to the perceived position: the true one where fresh, to the position
     # at t - tau where delayed (looked up only when some link is delayed).
     if np.count_nonzero(delayed):
-        stale = history[rows(len(t)), ring_index(t - tau, history.shape[1])]  # (B, NE, 2)
-        position = np.where(delayed[..., None], stale[:, None], position)
+        old = history[rows(len(t)), ring_index(t - tau, history.shape[1])]  # (B, NE, 2)
+        position = np.where(delayed[..., None], old[:, None], position)
         dist = np.where(fresh | delayed, distance(p, position), np.inf)
     else:
         dist = np.where(fresh, true_d, np.inf)
-    return Perception(regime, position, dist)
+    return Perception(regime, position, dist, paper_age(regime, tau))
+
+
+def paper_age(regime: np.ndarray, tau) -> np.ndarray:
+    """The ages of the paper's channel (a fixed delay, nothing kept): 0 where FRESH, tau
+    where DELAYED, -1 where MISSING; tau a scalar or (B,) per env."""
+    return np.where(regime == DELAYED, Params.col(tau, 3), np.where(regime == FRESH, 0, -1))
 
 
 class SensorModel(Protocol):
@@ -120,9 +163,12 @@ class SensorModel(Protocol):
         t: np.ndarray,
         visible: np.ndarray | None,
         noise: np.ndarray | None,
+        reports: Reports | None,
     ) -> Perception:
         """The perception at time t (arguments as `perceive`'s); noise: (B, NP, NE, draws)
-        uniforms in [0, 1) of this step from each episode's stream, None when draws == 0."""
+        uniforms in [0, 1) of this step from each episode's stream, None when draws == 0;
+        reports: the channel's memory before this step's reports arrived (or with them:
+        the result is the same), None when no env keeps stale reports."""
         ...
 
 
@@ -132,7 +178,7 @@ class PaperSensor:
     draws = 0
 
     def perceive(
-        self, params, pursuer_pos, evader_pos, evader_in_play, history, t, visible, noise
+        self, params, pursuer_pos, evader_pos, evader_in_play, history, t, visible, noise, reports
     ) -> Perception:
         return perceive(
             pursuer_pos,
@@ -147,9 +193,115 @@ class PaperSensor:
         )
 
 
+def _per_mode(modes: str | tuple[str, ...], compute: dict) -> np.ndarray:
+    """compute[mode]() for a batch whose envs all have mode `modes` (a str), or picked env
+    by env (`modes[b]`) from each mode's array (B, ...)."""
+    if isinstance(modes, str):
+        return compute[modes]()
+    modes_arr = np.asarray(modes)
+    out = None
+    for mode in sorted(set(modes)):
+        value = compute[mode]()
+        where = (modes_arr == mode).reshape((-1,) + (1,) * (np.ndim(value) - 1))
+        out = value if out is None else np.where(where, value, out)
+    return out
+
+
+def draw_delay(params: Params, u: np.ndarray) -> np.ndarray:
+    """(B, NP, NE) int64 delays from uniforms `u` (B, NP, NE) in [0, 1), by inversion of
+    each env's `tau_dist`: 'fixed' tau; 'uniform' tau_min + floor(u (tau - tau_min + 1));
+    'geometric' tau_min + G with P(G >= g) = (1 - q)^g, q = 1 / (tau - tau_min + 1)
+    (so that the mean is tau before the cap), capped at max_delay."""
+    tau = Params.col(params.tau, 3)
+    low = Params.col(params.tau_min, 3)
+    span = tau - low + 1  # >= 1 where the draw is used (tau_min <= tau is checked)
+
+    def fixed():
+        return np.broadcast_to(tau, u.shape).astype(np.int64)
+
+    def uniform():
+        return np.minimum(low + np.floor(u * span).astype(np.int64), tau)
+
+    def geometric():
+        q = 1.0 / np.maximum(span, 1)
+        with np.errstate(divide="ignore"):  # q = 1 (tau == tau_min): log1p(-1) = -inf, G = 0
+            g = np.floor(np.log1p(-u) / np.log1p(-q))
+        g = np.where(q >= 1.0, 0.0, g)
+        cap = Params.col(params.max_delay, 3)
+        return np.minimum(low + np.minimum(g, cap).astype(np.int64), cap)
+
+    return _per_mode(params.tau_dist, {"fixed": fixed, "uniform": uniform, "geometric": geometric})
+
+
+class ChannelSensor:
+    """The communication channel (docs/rules.md: Communication channel): the bands of
+    `perceive` with a drawn delay, packet loss and stale reports. Two uniforms per link
+    and step: the delay's and the loss's."""
+
+    draws = 2
+
+    def perceive(
+        self, params, pursuer_pos, evader_pos, evader_in_play, history, t, visible, noise, reports
+    ) -> Perception:
+        p = pursuer_pos[:, :, None, :]
+        true_d = distance(p, evader_pos[:, None, :, :])
+        in_play = evader_in_play[:, None, :]
+        seen = in_play if visible is None else in_play & visible
+        in_rc = true_d <= Params.col(params.rc, 3)
+        in_rd = true_d <= Params.col(params.rd, 3)
+        delay = draw_delay(params, noise[..., 0])
+        lost = noise[..., 1] < Params.col(params.packet_loss, 3)
+        fresh = in_rc & seen & ~(lost & Params.col(params.loss_in_fresh, 3))
+        now = t[:, None, None]
+        delayed = in_rd & ~in_rc & seen & ~lost & (now >= delay)
+
+        position = np.where(fresh[..., None], evader_pos[:, None], p)
+        if np.count_nonzero(delayed):
+            slot = ring_index(now - delay, history.shape[1])  # (B, NP, NE)
+            B, NP, NE = delay.shape
+            old = history[rows(B)[:, None, None], slot, np.arange(NE)[None, None, :]]
+            position = np.where(delayed[..., None], old, position)
+        age = np.where(fresh, 0, np.where(delayed, delay, -1))
+        regime = np.full(delay.shape, MISSING, dtype=np.int8)
+        regime[fresh] = FRESH
+        regime[delayed] = DELAYED
+        kept = None
+        if reports is not None:
+            arrived = fresh | delayed
+            arrival = np.where(arrived, now, reports.arrival)
+            arrival = np.where(in_play, arrival, -1)  # an evader out of play: dropped
+            kept = Reports(
+                np.where(arrived[..., None], position, reports.position),
+                np.where(arrived, now - age, reports.time),
+                arrival,
+            )
+            keep = Params.col(params.max_report_age, 3)
+            stale = ~arrived & (arrival >= 0) & (now - arrival <= keep)
+            if np.count_nonzero(stale):
+                position = np.where(stale[..., None], kept.position, position)
+                age = np.where(stale, now - kept.time, age)
+                regime[stale] = STALE
+        dist = np.where(regime != MISSING, distance(p, position), np.inf)
+        return Perception(regime, position, dist, age, kept)
+
+
 PAPER_SENSOR = PaperSensor()
+CHANNEL_SENSOR = ChannelSensor()
 
 
+def keeps_reports(params: Params) -> bool:
+    """Whether some env of the batch keeps stale reports (`max_report_age` > 0): the game
+    state then carries the channel's memory (`Reports`)."""
+    return bool(np.any(np.asarray(params.max_report_age) > 0))
+
+
+@functools.lru_cache(maxsize=64)
 def model_for(params: Params) -> SensorModel:
-    """The sensor model of a batch: the paper's (the only one the rules have so far)."""
-    return PAPER_SENSOR
+    """The sensor model of a batch: the paper's while every env has the default channel
+    (a fixed delay, no loss, no stale reports), else the channel's."""
+    default = (
+        np.all(np.asarray(params.tau_dist) == "fixed")
+        and not np.any(np.asarray(params.packet_loss) > 0)
+        and not keeps_reports(params)
+    )
+    return PAPER_SENSOR if default else CHANNEL_SENSOR

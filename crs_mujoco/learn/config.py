@@ -12,6 +12,8 @@ from dataclasses import dataclass
 import numpy as np
 
 LOSSES = ("mse", "huber")
+
+
 @dataclass(frozen=True)
 class DQNConfig:
     """Hyper-parameters of the learner (the paper's where it gives them)."""

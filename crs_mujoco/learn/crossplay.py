@@ -68,7 +68,9 @@ def crossplay_records(trainer: Trainer) -> dict[str, list[list[dict]]]:
         learned = [side for side, who in wanted.items() if who == "learned"]
         if any(trained[side] not in LEARNED for side in learned):
             continue  # that side did not learn in these runs
-        policies = {side: trained[side] if who == "learned" else who for side, who in wanted.items()}
+        policies = {
+            side: trained[side] if who == "learned" else who for side, who in wanted.items()
+        }
         if policies == trained:
             out[key] = _tests(trainer)  # the run's own test: the same games
         else:

@@ -186,4 +186,3 @@ COMMON_FIELDS = (
 TEAM_FIELDS = ("n_pursuers", "n_evaders")
 """Shape fields in which the cells of one Trainer may differ: each team size plays in a
 `BatchedPursuit` of its own, and all share the learners (see `dqn.DQNLearner`)."""
-

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from crs_mujoco.game.config import EnvConfig
 from crs_mujoco.record.style import CAPTION_RGBA
 
 CAPTION_BAND_PX = 28
@@ -64,3 +65,20 @@ def caption_band(left: str, right: str, width: int, height: int) -> np.ndarray:
 def caption_rows(width: int, height: int) -> int:
     """Rows of the caption band of a width x height frame."""
     return max(1, min(round(CAPTION_BAND_PX * min(1.0, width / 480)), height // 4))
+
+
+def delay_caption(cfg: EnvConfig) -> str:
+    """The caption's channel: `tau = 5` for the paper's, else how the delay is drawn and
+    the loss and report keeping that differ from the defaults."""
+    parts = [
+        {
+            "fixed": f"tau = {cfg.tau}",
+            "uniform": f"tau ~ U{{{cfg.tau_min}..{cfg.tau}}}",
+            "geometric": f"tau ~ {cfg.tau_min} + Geom (mean {cfg.tau}, <= {cfg.max_delay})",
+        }[cfg.tau_dist]
+    ]
+    if cfg.packet_loss:
+        parts.append(f"loss {cfg.packet_loss:g}{' (all)' if cfg.loss_in_fresh else ''}")
+    if cfg.max_report_age:
+        parts.append(f"keep {cfg.max_report_age}")
+    return "   ".join(parts)

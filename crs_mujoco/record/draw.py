@@ -41,7 +41,12 @@ class SceneDrawer:
             return
         z = Z[layer]
         mujoco.mjv_initGeom(
-            geom, mujoco.mjtGeom.mjGEOM_LINE, _ZERO3, _ZERO3, _IDENTITY, np.asarray(rgba, np.float32)
+            geom,
+            mujoco.mjtGeom.mjGEOM_LINE,
+            _ZERO3,
+            _ZERO3,
+            _IDENTITY,
+            np.asarray(rgba, np.float32),
         )
         mujoco.mjv_connector(
             geom,

@@ -13,6 +13,7 @@ REGIME_RGBA: dict[str, RGBA] = {
     "fresh": (0.10, 0.62, 0.25, 1.0),
     "delayed": (1.00, 0.60, 0.00, 1.0),
     "missing": (0.45, 0.45, 0.45, 0.35),
+    "stale": (0.55, 0.45, 0.75, 0.9),
 }
 """Link colour per sensor regime (keys `sensor.REGIME_NAMES`); the MCAP scene uses the same."""
 PALETTE: dict[str, RGBA] = {

@@ -38,12 +38,15 @@ class Frame:
     evader_in_play: np.ndarray
     """(NE,) bool."""
     regime: np.ndarray
-    """(NP, NE) int8 sensor regime (`sensor.FRESH` / `DELAYED` / `MISSING`)."""
+    """(NP, NE) int8 sensor regime (`sensor.FRESH` / `DELAYED` / `MISSING` / `STALE`)."""
     perceived_pos: np.ndarray
-    """(NP, NE, 2) int64 cells: what each pursuer perceives of each evader (stale when
-    DELAYED; the pursuer's own cell when MISSING)."""
+    """(NP, NE, 2) int64 cells: what each pursuer perceives of each evader (an old
+    position when DELAYED or STALE; the pursuer's own cell when MISSING)."""
     evader_captured: np.ndarray
     """(NE,) bool: captured at or before t."""
+    age: np.ndarray | None = None
+    """(NP, NE) int64: steps since each perceived position was true (-1 missing); None
+    in a trace that did not record it."""
 
 
 @dataclass(frozen=True)
@@ -123,6 +126,7 @@ def frame_of(info: dict, b: int, evader_captured: np.ndarray) -> Frame:
         regime=np.array(info["regime"][b]),
         perceived_pos=np.array(info["perceived_pos"][b]),
         evader_captured=np.array(evader_captured),
+        age=np.array(info["age"][b]),
     )
 
 

@@ -10,8 +10,8 @@ overlay geoms to the renderer's scene:
 | agent disc     | every agent, under its sphere (faded when out of play) | the sphere's MJCF colour |
 | rc ring        | each pursuer in play, radius `rc`          | `rc_ring`                      |
 | rd ring        | each pursuer in play, radius `rd` (dashed) | `rd_ring`                      |
-| link           | each pursuer in play to each evader in play | `fresh` / `delayed` / `missing` (its regime) |
-| stale marker   | a DELAYED link: square at the perceived (t - tau) cell | `delayed`          |
+| link           | each pursuer in play to each evader in play | `fresh` / `delayed` / `missing` / `stale` (its regime) |
+| old position   | a DELAYED link: square at the perceived (t - d) cell; a STALE link: ring at its last report's cell | `delayed` / `stale` |
 | trail          | each agent's last `trail` cells, fading    | the agent's colour, faint      |
 | capture marker | each captured evader, on its capture cell  | `capture`                      |
 | caption        | a band above the view: t, rc, rd, tau, evaders captured | `CAPTION_RGBA` (white on black) |
@@ -47,7 +47,7 @@ import numpy as np
 
 from crs_mujoco.game.config import EnvConfig
 from crs_mujoco.game.obstacles import segments_blocked
-from crs_mujoco.game.sensor import DELAYED, REGIME_NAMES
+from crs_mujoco.game.sensor import DELAYED, REGIME_NAMES, STALE
 from crs_mujoco.record.camera import (
     CAMERA_WINDOW,
     CAMERAS,
@@ -55,7 +55,7 @@ from crs_mujoco.record.camera import (
     agents_views,
     perspective_camera,
 )
-from crs_mujoco.record.caption import caption_band, caption_rows
+from crs_mujoco.record.caption import caption_band, caption_rows, delay_caption
 from crs_mujoco.record.draw import SceneDrawer
 from crs_mujoco.record.gl import install_hint, select_gl_backend
 from crs_mujoco.record.style import PALETTE, REGIME_RGBA
@@ -91,7 +91,6 @@ TRAIL_RUN = 4
 """Steps one straight trail segment may span (longer ones fade in visible bands)."""
 RD_DASH = 2
 """The rd ring draws every RD_DASH-th segment (dashed); the rc ring is solid."""
-
 
 
 # -- frames ---------------------------------------------------------------------------
@@ -330,7 +329,7 @@ class TraceRenderer:
     def _caption(self, frame: Frame) -> tuple[str, str]:
         cfg = self.config
         return (
-            f"t = {frame.t}    rc = {cfg.rc:g}   rd = {cfg.rd:g}   tau = {cfg.tau}",
+            f"t = {frame.t}    rc = {cfg.rc:g}   rd = {cfg.rd:g}   {delay_caption(cfg)}",
             f"captured {int(frame.evader_captured.sum())}/{cfg.n_evaders}",
         )
 
@@ -347,7 +346,9 @@ class TraceRenderer:
         evaders = frame.evader_pos.astype(np.float64) + self._origin
         # Rings around each pursuer in play.
         for i in np.flatnonzero(frame.pursuer_in_play):
-            self.draw.polyline(pursuers[i] + cfg.rc * _UNIT_CIRCLE, "ring", PALETTE["rc_ring"], RING_PX)
+            self.draw.polyline(
+                pursuers[i] + cfg.rc * _UNIT_CIRCLE, "ring", PALETTE["rc_ring"], RING_PX
+            )
             self.draw.polyline(
                 pursuers[i] + cfg.rd * _UNIT_CIRCLE,
                 "ring",
@@ -380,7 +381,8 @@ class TraceRenderer:
                 frame.pursuer_pos[:, None], frame.evader_pos[None], self.obstacles
             )
         # Links coloured by regime (a link an obstacle blocks in its own colour); a
-        # DELAYED link also marks the stale perceived cell.
+        # DELAYED link also marks its perceived (old) cell with a square, a STALE one the
+        # cell of its last report with a ring.
         perceived = frame.perceived_pos.astype(np.float64) + self._origin
         for i in np.flatnonzero(frame.pursuer_in_play):
             for k in np.flatnonzero(frame.evader_in_play):
@@ -391,6 +393,9 @@ class TraceRenderer:
                 self.draw.segment(pursuers[i], evaders[k], "link", colour, LINK_PX)
                 if regime == DELAYED:
                     self.draw.square(perceived[i, k], MARKER_PX * px, colour, LINK_PX)
+                elif regime == STALE:
+                    ring = perceived[i, k] + MARKER_PX * px * _circle(16)
+                    self.draw.polyline(ring, "marker", colour, LINK_PX)
         # Capture markers: a cross in a ring on the captured evader's cell.
         for k in np.flatnonzero(frame.evader_captured):
             c, r = evaders[k], MARKER_PX * px * 1.6
@@ -414,6 +419,7 @@ class TraceRenderer:
                     ahead = moved[j] / norm * radius[j]
                     base, tip = centres[j] + 0.7 * ahead, centres[j] + HEADING_REACH * ahead
                     self.draw.segment(base, tip, "heading", HEADING_RGBA, HEADING_PX)
+
 
 def render_trace(
     trace: EpisodeTrace, renderer: TraceRenderer, overlays: bool = True
@@ -440,8 +446,10 @@ def render_trace(
 # -- video ----------------------------------------------------------------------------
 def _video_target(path: str | Path, fps: float) -> Path:
     """The checked mp4 path: fps a finite number > 0, the path not a folder."""
-    if isinstance(fps, bool) or not isinstance(fps, (int, float)) or not (
-        math.isfinite(fps) and fps > 0
+    if (
+        isinstance(fps, bool)
+        or not isinstance(fps, (int, float))
+        or not (math.isfinite(fps) and fps > 0)
     ):
         raise ValueError(f"fps={fps!r} is invalid: expected a finite number > 0")
     path = Path(path)

@@ -59,6 +59,8 @@ class StepResult(NamedTuple):
 
 def _select(tree, where: np.ndarray, fresh):
     """Where `where` ((B,) bool) holds, take `fresh`'s leaves (arrays of the selected envs)."""
+    if tree is None:  # a field unused in this batch (e.g. Perception.reports)
+        return None
     if isinstance(tree, tuple):
         return type(tree)(*(_select(a, where, b) for a, b in zip(tree, fresh)))
     out = tree.copy()
@@ -251,7 +253,11 @@ class BatchedPursuit:
         state = snap["state"]
         if state.num_envs != self.num_envs or state.pursuer_pos.shape[1] != self.config.n_pursuers:
             raise ValueError("snapshot does not match this env's num_envs or agent counts")
-        self._obs = snap["obs"]
+        obs = snap["obs"]
+        if obs.perception.age is None:  # a snapshot from before the channel: its ages
+            age = sensor.paper_age(obs.perception.regime, self.params.tau)
+            obs = obs._replace(perception=obs.perception._replace(age=age))
+        self._obs = obs
         self.episode = snap["episode"].copy()
         self.seed_entropy = snap["seed_entropy"].copy()
         self.seed_key = snap["seed_key"].copy()
@@ -430,6 +436,7 @@ class BatchedPursuit:
             "evader_in_play": state.evader_in_play,
             "regime": obs.perception.regime,
             "perceived_pos": obs.perception.position,
+            "age": obs.perception.age,
         }
 
     def rule_actions(self) -> tuple[np.ndarray, np.ndarray]:

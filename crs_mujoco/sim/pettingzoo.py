@@ -29,7 +29,7 @@ stack them), as of the returned observation:
 | `reward/shaping`, `reward/boundary`, `reward/capture` | all | float | the reward's terms (they sum to it); 0.0 after reset |
 | `sensor_regime`    | pursuers   | int8 (NE,)       | per evader, a code indexing `crs_mujoco.REGIMES` |
 | `sensor_position`  | pursuers   | float64 (NE, 2)  | per evader, the perceived (x, y) cells; NaN where missing |
-| `sensor_age`       | pursuers   | int64 (NE,)      | steps since the perceived position was true: 0 fresh, tau delayed, -1 missing |
+| `sensor_age`       | pursuers   | int64 (NE,)      | steps since the perceived position was true: 0 fresh, the delay when delayed, the delay plus the steps since it arrived when stale, -1 missing |
 | `action_mask`      | all, with `mask_in="info"` | int8 (9,) / (13,) | the observation's action mask |
 
 Actions (a dict from agent id to move index):
@@ -62,7 +62,7 @@ from pettingzoo.utils.wrappers import AssertOutOfBoundsWrapper, OrderEnforcingWr
 
 from crs_mujoco.game.config import EnvConfig
 from crs_mujoco.game.rewards import TERMS
-from crs_mujoco.game.sensor import DELAYED, FRESH, MISSING
+from crs_mujoco.game.sensor import MISSING, REGIMES
 from crs_mujoco.game.sides import side_of
 from crs_mujoco.sim.batched import BatchedPursuit
 from crs_mujoco.sim.physics import agent_names
@@ -114,10 +114,7 @@ class PursuitEnv(ParallelEnv):
         """Each agent's (side name, index)."""
         self._column = {a: j for j, a in enumerate(self.possible_agents)}
         """Each agent's column among all agents, pursuers first."""
-        self._sensor_age = np.empty(3, dtype=np.int64)
-        """sensor_age by regime code: 0 fresh, tau delayed, -1 missing."""
-        self._sensor_age[[FRESH, DELAYED, MISSING]] = (0, self.config.tau, -1)
-        self._unseen = np.zeros(3)
+        self._unseen = np.zeros(len(REGIMES))
         """Added to a perceived position by regime code: NaN where missing, else 0."""
         self._unseen[MISSING] = np.nan
         self.observation_spaces = {a: self._observation_space(a) for a in self.possible_agents}
@@ -169,7 +166,7 @@ class PursuitEnv(ParallelEnv):
         }
         regime = info["regime"][0].astype(np.int8)
         sensed = info["perceived_pos"][0] + self._unseen[regime][..., None]  # NaN where missing
-        age = self._sensor_age[regime]
+        age = info["age"][0].astype(np.int64)
         if terms is None:
             values = dict.fromkeys(TERMS, [0.0] * self.config.n_agents)
             values = {"pursuer": values, "evader": values}

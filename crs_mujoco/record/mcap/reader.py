@@ -112,6 +112,7 @@ def _trace_from_metrics(entry: dict, messages: list[dict]) -> EpisodeTrace:
                 dtype=position,
             ).reshape(len(p), len(e), 2),
             evader_captured=np.array([a["captured"] for a in e], dtype=bool),
+            age=_ages(p, evaders),
         )
         if frame.t > 0:
             prev = trace.frames[-1]
@@ -339,3 +340,13 @@ def iter_log_files(paths: Sequence[Path]) -> Iterator[Path]:
             yield from sorted(p.rglob("*.mcap"))
         else:
             yield p
+
+
+def _ages(pursuers: list[dict], evaders: list[str]) -> np.ndarray | None:
+    """(NP, NE) int64 ages of a frame's links (-1 where missing); None for a log written
+    before ages were recorded."""
+    links = [a["evaders"][ev] for a in pursuers for ev in evaders]
+    if not links or "age" not in links[0]:
+        return None
+    ages = [-1 if link["age"] is None else link["age"] for link in links]
+    return np.array(ages, dtype=np.int64).reshape(len(pursuers), len(evaders))

@@ -4,7 +4,8 @@
 labelled spheres (their MJCF colours and sizes), trails of the last `trail` positions,
 the `rc` / `rd` rings of each pursuer in play, a pursuer -> evader link coloured by
 sensor regime (a link an obstacle blocks in its own colour, `blocked/<evader>` in the
-metadata), the stale perceived position of a delayed link, capture markers, and the
+metadata; `age/<evader>` the perceived position's age), the old perceived position of a
+delayed or a stale link (a marker in the regime's colour), capture markers, and the
 episode's obstacles as entities `obstacle/<n>` (cubes and cylinders, physical mode).
 `/tf` (`foxglove.FrameTransforms`): `world` -> each agent. Positions are grid cells,
 used as metres in the `world` frame.
@@ -35,7 +36,7 @@ from google.protobuf.timestamp_pb2 import Timestamp
 
 from crs_mujoco.game.config import EnvConfig
 from crs_mujoco.game.obstacles import segments_blocked
-from crs_mujoco.game.sensor import DELAYED, FRESH, MISSING, REGIME_NAMES
+from crs_mujoco.game.sensor import DELAYED, MISSING, REGIME_NAMES, STALE
 from crs_mujoco.game.sides import team_ids
 from crs_mujoco.record.style import ARENA_RGBA, PALETTE, REGIME_RGBA
 from crs_mujoco.record.trace import EpisodeTrace
@@ -54,7 +55,7 @@ hard to see at the scale of a 100-cell arena)."""
 RC_RING_RGBA = PALETTE["rc_ring"]
 RD_RING_RGBA = PALETTE["rd_ring"]
 LINK_RGBA = {code: REGIME_RGBA[name] for code, name in enumerate(REGIME_NAMES)}
-"""Pursuer -> evader links by sensor regime code (FRESH, DELAYED, MISSING)."""
+"""Pursuer -> evader links by sensor regime code (FRESH, DELAYED, MISSING, STALE)."""
 CAPTURE_RGBA = PALETTE["capture"]
 BLOCKED_RGBA = PALETTE["blocked"]
 OBSTACLE_RGBA = PALETTE["obstacle"]
@@ -119,7 +120,9 @@ def _outline(obstacle: dict) -> np.ndarray:
     cx, cy = obstacle["center"]
     if obstacle["shape"] == "box":
         hx, hy = obstacle["half_size"]
-        return np.array([(cx - hx, cy - hy), (cx + hx, cy - hy), (cx + hx, cy + hy), (cx - hx, cy + hy)])
+        return np.array(
+            [(cx - hx, cy - hy), (cx + hx, cy - hy), (cx + hx, cy + hy), (cx - hx, cy + hy)]
+        )
     if obstacle["shape"] == "disc":
         return np.array([cx, cy]) + obstacle["radius"] * _CIRCLE
     raise ValueError(f"obstacle shape {obstacle['shape']!r}: expected 'box' or 'disc'")
@@ -193,16 +196,24 @@ class _SceneParts:
                 LINK_RGBA[regime],
                 0.35 if regime != MISSING else 0.15,
             )
-            for regime in (FRESH, DELAYED, MISSING)
+            for regime in range(len(REGIME_NAMES))
         }
-        self.stale_marker = SpherePrimitive(
-            pose=_pose((0, 0), 0.3),
-            size=Vector3(x=1.0, y=1.0, z=1.0),
-            color=_color(LINK_RGBA[DELAYED], 0.6),
-        )
-        self.stale_line = _line(
-            LinePrimitive.LINE_LIST, [(0, 0), (0, 0)], (*LINK_RGBA[DELAYED][:3], 0.4), 0.12
-        )
+        # an old perceived position (a delayed or a stale link): a marker there and a thin
+        # line to the evader's true position, in the regime's colour
+        self.old_marker = {
+            regime: SpherePrimitive(
+                pose=_pose((0, 0), 0.3),
+                size=Vector3(x=1.0, y=1.0, z=1.0),
+                color=_color(LINK_RGBA[regime], 0.6),
+            )
+            for regime in (DELAYED, STALE)
+        }
+        self.old_line = {
+            regime: _line(
+                LinePrimitive.LINE_LIST, [(0, 0), (0, 0)], (*LINK_RGBA[regime][:3], 0.4), 0.12
+            )
+            for regime in (DELAYED, STALE)
+        }
         self.capture = {}
         for evader in self.evaders:
             mark = SceneEntity(frame_id=WORLD, id=f"{evader}/capture")
@@ -261,7 +272,11 @@ def obstacle_entities(obstacles: Sequence[dict], now: Timestamp) -> list[SceneEn
             size = Vector3(x=d, y=d, z=OBSTACLE_HEIGHT)
             entity.cylinders.append(
                 CylinderPrimitive(
-                    pose=pose, size=size, bottom_scale=1.0, top_scale=1.0, color=_color(OBSTACLE_RGBA)
+                    pose=pose,
+                    size=size,
+                    bottom_scale=1.0,
+                    top_scale=1.0,
+                    color=_color(OBSTACLE_RGBA),
                 )
             )
         out.append(entity)
@@ -322,18 +337,20 @@ def scene_update(
             link.CopyFrom(parts.link[regime])
             _set_line(link, centre, frame.evader_pos[k])
             sensor.metadata.add(key=f"regime/{evader}", value=REGIME_NAMES[regime])
+            if frame.age is not None and frame.age[i, k] >= 0:
+                sensor.metadata.add(key=f"age/{evader}", value=str(int(frame.age[i, k])))
             if blocked is not None:
                 sensor.metadata.add(key=f"blocked/{evader}", value=str(bool(blocked[i, k])).lower())
                 if blocked[i, k]:
                     link.color.CopyFrom(_color(BLOCKED_RGBA))
-            if regime == DELAYED:
-                stale = frame.perceived_pos[i, k]
+            if regime in parts.old_marker:
+                old = frame.perceived_pos[i, k]
                 marker = sensor.spheres.add()
-                marker.CopyFrom(parts.stale_marker)
-                _move(marker.pose.position, stale)
+                marker.CopyFrom(parts.old_marker[regime])
+                _move(marker.pose.position, old)
                 line = sensor.lines.add()
-                line.CopyFrom(parts.stale_line)
-                _set_line(line, stale, frame.evader_pos[k])
+                line.CopyFrom(parts.old_line[regime])
+                _set_line(line, old, frame.evader_pos[k])
 
     for k, evader in enumerate(parts.evaders):
         if frame.evader_captured[k]:

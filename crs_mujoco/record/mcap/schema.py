@@ -70,6 +70,7 @@ def metrics(trace: EpisodeTrace, t: int, index: int) -> dict:
                         "regime": REGIME_NAMES[int(frame.regime[j, k])],
                         "perceived_x": coord(frame.perceived_pos[j, k, 0]),
                         "perceived_y": coord(frame.perceived_pos[j, k, 1]),
+                        "age": _age(frame, j, k),
                     }
                     for k, ev in enumerate(evaders)
                 }
@@ -80,6 +81,13 @@ def metrics(trace: EpisodeTrace, t: int, index: int) -> dict:
                 }
             out[name] = agent
     return out
+
+
+def _age(frame, j: int, k: int) -> int | None:
+    """Pursuer j's age of evader k's perceived position; None where missing (or not recorded)."""
+    if frame.age is None or frame.age[j, k] < 0:
+        return None
+    return int(frame.age[j, k])
 
 
 def metrics_schema(config: EnvConfig) -> dict:
@@ -114,6 +122,7 @@ def metrics_schema(config: EnvConfig) -> dict:
             "regime": {"type": "string", "enum": list(REGIME_NAMES)},
             "perceived_x": position,
             "perceived_y": position,
+            "age": {"type": ["integer", "null"]},
         },
     }
     return {

@@ -34,7 +34,7 @@ def verify_log(contents: LogContents, limit: int = 20) -> list[Divergence]:
     """Re-simulate every episode from its config, seed stream and logged actions.
 
     Compares, step by step and exactly, the positions (from `/metrics` and `/tf`), the
-    in-play flags, the sensor regimes, the rewards and each of their terms and the
+    in-play flags, the sensor regimes, perceived positions and ages, the rewards and each of their terms and the
     outcome. Returns up to `limit` divergences (none: the log is reproduced bit for bit).
     """
     from crs_mujoco.sim.batched import BatchedPursuit
@@ -64,12 +64,15 @@ class _Checker:
             )
 
 
-def _verify_frame(check: _Checker, t: int, frame: Frame, state, regime, tf, names) -> None:
+def _verify_frame(check: _Checker, t: int, frame: Frame, state, perception, tf, names) -> None:
     check(t, "pursuer positions", frame.pursuer_pos, state.pursuer_pos[0])
     check(t, "evader positions", frame.evader_pos, state.evader_pos[0])
     check(t, "pursuers in play", frame.pursuer_in_play, state.pursuer_in_play[0])
     check(t, "evaders in play", frame.evader_in_play, state.evader_in_play[0])
-    check(t, "sensor regimes", frame.regime, regime)
+    check(t, "sensor regimes", frame.regime, perception["regime"][0])
+    check(t, "perceived positions", frame.perceived_pos, perception["perceived_pos"][0])
+    if frame.age is not None:
+        check(t, "sensor ages", frame.age, perception["age"][0])
     positions = np.concatenate([state.pursuer_pos[0], state.evader_pos[0]]).astype(float)
     for j, name in enumerate(names):
         logged = tf[name][t] if name in tf and t < len(tf[name]) else None
@@ -85,14 +88,16 @@ def _verify_episode(
     if env.obstacles(0) != trace.obstacles:
         found.append(Divergence(i, 0, "obstacles", trace.obstacles, env.obstacles(0)))
         return
-    _verify_frame(check, 0, trace.frames[0], env.state, env.obs.perception.regime[0], tf, names)
+    seen = env.obs.perception
+    start = {"regime": seen.regime, "perceived_pos": seen.position, "age": seen.age}
+    _verify_frame(check, 0, trace.frames[0], env.state, start, tf, names)
     for step, frame in zip(trace.steps, trace.frames[1:]):
         if len(found) >= limit:
             return
         t = frame.t
         result = env.step(step.pursuer_action[None], step.evader_action[None])
         info = result.info
-        _verify_frame(check, t, frame, env.state, info["regime"][0], tf, names)
+        _verify_frame(check, t, frame, env.state, info, tf, names)
         check(t, "pursuer rewards", step.pursuer_reward, result.pursuer_reward[0])
         check(t, "evader rewards", step.evader_reward, result.evader_reward[0])
         for name in TERMS:
