@@ -360,3 +360,32 @@ def test_initial_reports_are_those_of_t_0():
     state = core.initial_state(keep, np.array([[[10, 10]]]), np.array([[[14, 10]]]))
     assert state.report_arrival.tolist() == [[[0]]]
     assert state.report_position.tolist() == [[[[14, 10]]]]
+
+
+def test_episode_records_count_the_link_steps_of_each_regime():
+    """`episodes.csv`'s sensor columns: the shares of the pursuer-evader link-steps the
+    pursuers saw in each regime (they sum to 1) and the mean age of the perceived ones;
+    stale links appear only where reports are kept, and their ages exceed the delay."""
+    from crs_mujoco.experiments.rollout import play
+    from crs_mujoco.game.metrics import LINK_COLUMNS
+    from crs_mujoco.game.policies import uniform as uniform_moves
+
+    def moves(side):
+        return lambda obs, rng: uniform_moves(getattr(obs, f"{side}_mask").astype(bool), rng)
+
+    kept, _ = play(CHANNEL, moves("pursuer"), moves("evader"), 12, num_envs=4, progress=False)
+    plain = dataclasses.replace(CHANNEL, max_report_age=0)
+    lost, _ = play(plain, moves("pursuer"), moves("evader"), 12, num_envs=4, progress=False)
+    for records in (kept, lost):
+        for r in records:
+            shares = [r[c] for c in LINK_COLUMNS[:-1]]
+            assert sum(shares) == pytest.approx(1.0)
+    assert sum(r["stale_share"] for r in kept) > 0
+    assert all(r["stale_share"] == 0 for r in lost)
+
+    # uniform delays on 1..3: perceived ages average between 0 and 3 without stale links,
+    # and stale links (age = delay + steps since arrival) raise the mean
+    def mean_age(records):
+        return np.mean([r["mean_age"] for r in records if r["mean_age"] is not None])
+
+    assert 0 < mean_age(lost) < 3 and mean_age(kept) > mean_age(lost)

@@ -37,8 +37,16 @@ def test_a_01_checkpoint_resumes_into_the_episodes_01_recorded():
     assert trainer.phase == "train" and 0 < len(trainer.records) < 18
     while trainer.advance():
         pass
-    got = [{k: str(v) for k, v in r.items()} for r in trainer.records]
-    assert got == _csv_rows(DATA / "episodes.csv")
+    want = _csv_rows(DATA / "episodes.csv")
+    got = [{k: str(r[k]) for k in want[0]} for r in trainer.records]
+    assert got == want
+    # the sensor columns came later: unknown for the episodes 0.1 recorded before the
+    # checkpoint, counted for those after it
+    from crs_mujoco.game.metrics import LINK_COLUMNS
+
+    before = len(checkpoints.load(DATA / "checkpoint.pt")["records"])
+    assert all(r[c] is None for r in trainer.records[:before] for c in LINK_COLUMNS)
+    assert all(r["fresh_share"] is not None for r in trainer.records[before:])
 
 
 def test_a_01_policy_loads_and_plays(tmp_path):

@@ -15,7 +15,7 @@ from tqdm.auto import tqdm
 
 from crs_mujoco.game.config import EnvConfig
 from crs_mujoco.game.core import Observation
-from crs_mujoco.game.metrics import episode_record, summarize
+from crs_mujoco.game.metrics import LINK_COLUMNS, episode_record, link_counts, summarize
 from crs_mujoco.game.sides import SIDES
 from crs_mujoco.sim.batched import BatchedPursuit
 
@@ -60,6 +60,7 @@ def play(
     rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(2**31,)))
     p_return = np.zeros((num_envs, config.n_pursuers))
     e_return = np.zeros((num_envs, config.n_evaders))
+    links = np.zeros((num_envs, len(LINK_COLUMNS)))
     records: dict[tuple[int, int], dict] = {}
     bar = tqdm(total=num_envs * per_env, desc="episodes", unit="ep", disable=not progress)
     while len(records) < num_envs * per_env:
@@ -67,17 +68,19 @@ def play(
         p_return += r.pursuer_reward
         e_return += r.evader_reward
         info = r.info
+        links += link_counts(obs.perception, info["pursuer_moved"], info["evader_moved"])
         for b in np.flatnonzero(info["done"]):
             e = int(info["episode"][b])
             if e < per_env:
                 records[(e, int(b))] = {
                     "env": int(b),
                     "episode": e,
-                    **episode_record(info, b, p_return[b], e_return[b]),
+                    **episode_record(info, b, p_return[b], e_return[b], links[b]),
                 }
                 bar.update(1)
         p_return[info["done"]] = 0.0
         e_return[info["done"]] = 0.0
+        links[info["done"]] = 0.0
         obs = r.obs
     bar.close()
     kept = [records[k] for k in sorted(records)][:episodes]

@@ -14,6 +14,10 @@ from collections.abc import Sequence
 import numpy as np
 
 from crs_mujoco.game.core import OUTCOME_NAMES
+from crs_mujoco.game.sensor import MISSING, REGIMES
+
+LINK_COLUMNS = (*(f"{name}_share" for name in REGIMES), "mean_age")
+"""The per-episode sensor columns (`link_counts`, `episode_record`)."""
 
 Z95 = 1.959963984540054
 """Two-sided 95% standard normal quantile."""
@@ -60,9 +64,40 @@ def summarize(success: Sequence[bool], steps: Sequence[int], evader_exit: Sequen
     }
 
 
-def episode_record(info: dict, b: int, pursuer_return, evader_return) -> dict:
+def link_counts(perception, pursuer_in_play: np.ndarray, evader_in_play: np.ndarray) -> np.ndarray:
+    """(B, len(REGIMES) + 1) float64: per env, how many pursuer-evader links of both
+    agents in play are in each regime of `perception` (what the pursuers saw when they
+    chose a step's moves), and the sum of the ages of those perceived (not missing);
+    summed over an episode's steps for `episode_record`."""
+    regime = perception.regime
+    links = pursuer_in_play[:, :, None] & evader_in_play[:, None, :]
+    out = np.empty((len(regime), len(REGIMES) + 1))
+    for code in range(len(REGIMES)):
+        out[:, code] = ((regime == code) & links).sum((1, 2))
+    out[:, -1] = np.where(links & (regime != MISSING), perception.age, 0).sum((1, 2))
+    return out
+
+
+def _link_columns(counts: np.ndarray) -> dict:
+    """The shares of link-steps per regime and the mean age of the perceived ones (None
+    where no link was perceived)."""
+    total = counts[: len(REGIMES)].sum()
+    perceived = total - counts[MISSING]
+    out = {
+        f"{name}_share": float(counts[code] / total) if total else None
+        for code, name in enumerate(REGIMES)
+    }
+    out["mean_age"] = float(counts[-1] / perceived) if perceived else None
+    return out
+
+
+def episode_record(
+    info: dict, b: int, pursuer_return, evader_return, links: np.ndarray | None = None
+) -> dict:
     """The per-episode columns of `episodes.csv`, for env b of a step's info where it is
-    done. pursuer_return / evader_return: (NP,) / (NE,) the episode's returns per agent."""
+    done. pursuer_return / evader_return: (NP,) / (NE,) the episode's returns per agent;
+    links: env b's `link_counts` summed over the episode (the sensor columns)."""
+    extra = {} if links is None else _link_columns(links)
     return {
         "length": int(info["t"][b]),
         "outcome": OUTCOME_NAMES[info["outcome"][b]],
@@ -71,4 +106,5 @@ def episode_record(info: dict, b: int, pursuer_return, evader_return) -> dict:
         "evader_exit": bool(info["evader_exit"][b]),
         "pursuer_mean_reward": float(np.mean(pursuer_return)),
         "evader_mean_reward": float(np.mean(evader_return)),
+        **extra,
     }

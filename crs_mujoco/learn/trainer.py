@@ -32,7 +32,7 @@ import torch
 
 from crs_mujoco.game.config import EnvConfig
 from crs_mujoco.game.core import Observation
-from crs_mujoco.game.metrics import episode_record, summarize
+from crs_mujoco.game.metrics import LINK_COLUMNS, episode_record, link_counts, summarize
 from crs_mujoco.game.params import SHAPE_FIELDS
 from crs_mujoco.game.sides import SIDES, SideSpec
 from crs_mujoco.learn.dqn import DQNLearner
@@ -187,6 +187,8 @@ class Trainer:
             np.zeros((g.stop - g.start, self.games[g.start].n_evaders)) for g in self.groups
         ]
         """Each group's running episode returns (runs, agents)."""
+        self.links = [np.zeros((g.stop - g.start, len(LINK_COLUMNS))) for g in self.groups]
+        """Each group's running episode `metrics.link_counts` (runs, regimes + age sum)."""
         self.recorder = None
         """An optional `trace.EpisodeRecorder`: sees every reset and step (its `select`
         gets (run index, episode index within the phase); `phase` says which phase).
@@ -217,7 +219,7 @@ class Trainer:
         if self.recorder is not None:
             self.recorder.start(self.envs[0])
         self.done_count[:] = 0
-        for returns in (*self.p_return, *self.e_return):
+        for returns in (*self.p_return, *self.e_return, *self.links):
             returns[:] = 0.0
 
     def target(self) -> int:
@@ -290,12 +292,13 @@ class Trainer:
                         }
                     )
         # record
-        for g, (_, _, result), p_return, e_return in zip(
-            self.groups, steps, self.p_return, self.e_return
+        for g, (obs, _, result), p_return, e_return, links in zip(
+            self.groups, steps, self.p_return, self.e_return, self.links
         ):
             p_return += result.pursuer_reward
             e_return += result.evader_reward
             info = result.info
+            links += link_counts(obs.perception, info["pursuer_moved"], info["evader_moved"])
             for b in np.flatnonzero(info["done"] & active[g]):
                 k = g.start + b
                 cell, seed = self.members[k]
@@ -306,13 +309,14 @@ class Trainer:
                         "seed": seed,
                         "phase": self.phase,
                         "episode": int(self.done_count[k]),
-                        **episode_record(info, b, p_return[b], e_return[b]),
+                        **episode_record(info, b, p_return[b], e_return[b], links[b]),
                         "epsilon": float(explore_now[k]),
                     }
                 )
                 self.done_count[k] += 1
             p_return[info["done"]] = 0.0
             e_return[info["done"]] = 0.0
+            links[info["done"]] = 0.0
 
     # -- results ------------------------------------------------------------------------
     def summary(self, phase: str = "test") -> dict:
@@ -359,6 +363,7 @@ class Trainer:
             "env_steps": self.env_steps.copy(),
             "p_return": [r.copy() for r in self.p_return],
             "e_return": [r.copy() for r in self.e_return],
+            "links": [r.copy() for r in self.links],
             "records": list(self.records),
             "losses": list(self.losses),
         }
@@ -398,6 +403,10 @@ class Trainer:
         self.p_return = [r.copy() for r in state["p_return"]]
         self.e_return = [r.copy() for r in state["e_return"]]
         self.records = list(state["records"])
+        if "links" in state:
+            self.links = [r.copy() for r in state["links"]]
+        else:  # a checkpoint from before the sensor columns: unknown for its episodes
+            self.records = [{**r, **dict.fromkeys(LINK_COLUMNS)} for r in self.records]
         self.losses = list(state["losses"])
 
     def policy_state(self) -> dict:
