@@ -114,7 +114,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
             else:
                 print(
                     f"  verify: re-simulated {summary['episodes']} episode(s) from the logged "
-                    "config, seeds and actions: positions, regimes, rewards and outcomes match exactly"
+                    "config, seeds and actions: positions, regimes, perceived positions and ages, rewards and outcomes match exactly"
                 )
         report.append(summary)
         traces.extend(contents.traces)
