@@ -47,7 +47,7 @@ def main(out: Path) -> None:
         rec.record(env, obs, pa, ea, env.step(pa, ea))
     traces = sorted(rec.pop_finished(), key=lambda tr: tr.labels["env"])
     for trace in traces:
-        for t, frame in enumerate(trace.frames[T_MIN:], T_MIN):
+        for t, frame in enumerate(trace.frames[T_MIN:], T_MIN):  # noqa: B007 (t: the frame found)
             shown = frame.pursuer_in_play[:, None] & frame.evader_in_play[None]
             if ((frame.regime == STALE) & shown).any() and (
                 (frame.regime == DELAYED) & shown
