@@ -7,6 +7,14 @@ EXPERIMENTS = {
     "radius": {"x": "rd", "label": "rd (rc = rd / 2)", "figures": (11, 12)},
     "ratio": {"x": "rc", "label": "rc / rd (rd = 30)", "figures": (13, 14)},
     "baselines": {"x": "pursuer_policy", "label": "pursuer policy", "figures": ()},
+    # the communication channel (not the paper's; analysis/channel.py)
+    "loss": {"x": "packet_loss", "label": "packet loss (nothing kept)", "figures": ()},
+    "loss_stale": {
+        "x": "packet_loss",
+        "label": "packet loss (reports kept 3 steps)",
+        "figures": (),
+    },
+    "jitter": {"x": "tau_dist", "label": "delay model (mean 5)", "figures": ()},
 }
 """How the analysis reads each experiment: the x-axis field of its cells."""
 

@@ -264,7 +264,9 @@ def crossplay_panels(pts, out: Path, setting: str, experiment: str) -> list[Path
     written = []
     for fig_no, ne in zip(spec["figures"], (1, 2)):
         items = [p for p in pts if p.setting == setting and p.n_evaders == ne]
-        if not any(p.crossplay(k) is not None for p in items for k in CROSSPLAY_STYLE if k != "test"):
+        if not any(
+            p.crossplay(k) is not None for p in items for k in CROSSPLAY_STYLE if k != "test"
+        ):
             continue
         teams = sorted({p.team for p in items})
         fig, axes = plt.subplots(
@@ -330,9 +332,7 @@ def baselines_figure(pts, out: Path) -> list[Path]:
             ax.set_ylabel(label)
             ax.set_title(f"{label}, {setting}: pursuer policy vs a CRS-DQN evader", fontsize=10)
     _legend_below(fig, axes[0, 0])
-    fig.suptitle(
-        f"Baselines ({protocol(pts)}); error bars: 95% bootstrap intervals", fontsize=10
-    )
+    fig.suptitle(f"Baselines ({protocol(pts)}); error bars: 95% bootstrap intervals", fontsize=10)
     fig.tight_layout(rect=(0, 0.05, 1, 1))
     return _save(fig, out, "baselines")
 
@@ -358,4 +358,7 @@ def all_figures(pts, out: Path) -> list[Path]:
     base = [p for p in pts if p.experiment == "baselines"]
     if base:
         written += baselines_figure(base, out)
+    from analysis.channel import channel_figures
+
+    written += channel_figures(pts, out)
     return written

@@ -340,7 +340,9 @@ def _seed_means(x, per_seed_panels: list[dict], verdict: str) -> dict:
         ]
     ci = t_interval(means)
     seeds_verdict = (
-        INCONCLUSIVE if ci is None else {-1: SUPPORTED, 1: CONTRADICTED, 0: INCONCLUSIVE}[sign_of(ci)]
+        INCONCLUSIVE
+        if ci is None
+        else {-1: SUPPORTED, 1: CONTRADICTED, 0: INCONCLUSIVE}[sign_of(ci)]
     )
     return {
         "seed_means": {"seeds": seeds, "rho": means, "rho_ci95": ci, "verdict": seeds_verdict},
@@ -402,6 +404,9 @@ def all_verdicts(pts) -> dict:
     base = baselines(pts)
     if base:
         out["baselines"] = base
+    from analysis.channel import channel_verdicts  # it builds on this module's rules
+
+    out.update(channel_verdicts(pts))
     return out
 
 

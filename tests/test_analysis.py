@@ -459,3 +459,42 @@ def test_a_damaged_row_file_is_a_clear_error(tmp_path):
     plain.write_text('{"a": 1}\n{oops\n')
     with pytest.raises(SystemExit, match=r"rows.jsonl: line 2 is not valid JSON"):
         aggregate.main([str(plain), "--out", str(tmp_path / "o")])
+
+
+# -- the channel's experiments (analysis/channel.py) ----------------------------------------
+LOSSES = [0.0, 0.1, 0.2, 0.3, 0.5]
+
+
+@pytest.mark.parametrize(
+    ("kept", "verdict"),
+    [
+        ([0.85, 0.8, 0.75, 0.7, 0.6], "supported"),  # keeping reports adds 0.1 everywhere
+        ([0.65, 0.6, 0.55, 0.5, 0.4], "contradicted"),  # and here takes 0.1 away
+        ([0.75, 0.7, 0.65, 0.6, 0.5], "inconclusive"),  # the same curve
+    ],
+)
+def test_stale_reports_help_when_the_kept_curve_lies_above(kept, verdict):
+    plain = [0.75, 0.7, 0.65, 0.6, 0.5]
+    rows = curve_rows("loss", "packet_loss", LOSSES, plain) + curve_rows(
+        "loss_stale", "packet_loss", LOSSES, kept
+    )
+    claims = verdicts.all_verdicts(boot(rows))
+    (panel,) = claims["stale_helps"]["panels"]
+    assert panel["verdict"] == verdict
+    assert panel["difference"] == pytest.approx(np.mean(kept) - np.mean(plain))
+    assert claims["loss_monotone"]["panels"][0]["verdict"] == "supported"  # both fall
+    assert claims["loss_stale_monotone"]["panels"][0]["verdict"] == "supported"
+
+
+def test_jitter_hurts_when_a_jittery_delay_loses_success_against_the_fixed_one():
+    models = ["fixed", "uniform", "geometric"]
+    rows = curve_rows("jitter", "tau_dist", models, [0.8, 0.6, 0.81])
+    claim = verdicts.all_verdicts(boot(rows))["jitter_hurts"]
+    by = {p["delay"]: p for p in claim["panels"]}
+    assert by["uniform - fixed"]["verdict"] == "supported"
+    assert by["uniform - fixed"]["difference"] == pytest.approx(-0.2)
+    assert by["geometric - fixed"]["verdict"] == "inconclusive"
+    better = curve_rows("jitter", "tau_dist", models, [0.6, 0.8, 0.6])
+    by = {p["delay"]: p for p in verdicts.all_verdicts(boot(better))["jitter_hurts"]["panels"]}
+    assert by["uniform - fixed"]["verdict"] == "contradicted"
+    assert by["geometric - fixed"]["verdict"] == "inconclusive"

@@ -1,0 +1,215 @@
+"""Verdicts on the communication channel's experiments (docs/rules.md: Communication
+channel; presets `train/loss.toml`, `loss_stale.toml`, `jitter.toml`). Not claims of the
+paper: its section 6 names a lossy, jittery channel as the next work. Computed like the
+paper's claims (`analysis/verdicts.py`): on the point estimates and on every bootstrap
+replicate, 95% percentile intervals, per panel (a setting, a start scenario, a team).
+
+1. "Success falls as packet loss grows" (`loss`, `loss_stale`): rule 1 of verdicts.py
+   (Spearman's rho of packet_loss and success; supported when its interval lies below 0).
+2. "Keeping stale reports helps" (`loss_stale` against `loss`): the mean over the loss
+   values both have of success with reports kept minus success without. supported: the
+   interval lies above 0; contradicted: below 0 (keeping them hurts).
+3. "A jittery delay hurts more than a fixed one of the same mean" (`jitter`): per delay
+   model other than `fixed`, its success minus the fixed delay's. supported: the
+   interval lies below 0; contradicted: above 0 (the jitter helps).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from analysis.verdicts import (
+    CONTRADICTED,
+    INCONCLUSIVE,
+    SUPPORTED,
+    _at,
+    _curves,
+    _panel,
+    interval,
+    monotone_decrease,
+    sign_of,
+    summarize_claim,
+)
+
+CHANNEL_CLAIMS = {
+    "loss_monotone": "success falls as packet loss grows (tau = 5, nothing kept)",
+    "loss_stale_monotone": "success falls as packet loss grows, reports kept 3 steps",
+    "stale_helps": "keeping stale reports (3 steps) helps, over the loss values",
+    "jitter_hurts": "a jittery delay hurts more than a fixed delay of the same mean (5)",
+}
+"""The channel's claims, by the key they have among the verdicts."""
+
+
+def _difference(a: tuple, b: tuple) -> tuple[float, list[float]]:
+    """mean(a - b) over the x values of two curves (x, est (n,), reps (R, n)) that share
+    them, and its interval."""
+    est = float(np.mean(np.asarray(a[1]) - np.asarray(b[1])))
+    reps = (np.asarray(a[2]) - np.asarray(b[2])).mean(axis=1)
+    return est, interval(reps)
+
+
+def channel_verdicts(pts) -> dict:
+    """The channel's claims found among the points (an experiment not run gives none)."""
+    out: dict[str, dict] = {}
+    for experiment, name in (("loss", "loss_monotone"), ("loss_stale", "loss_stale_monotone")):
+        curves = _curves(pts, experiment)
+        panels = [_panel(k, **monotone_decrease(*v)) for k, v in curves.items() if len(v[0]) >= 3]
+        if panels:
+            out[name] = summarize_claim(name, panels, text=CHANNEL_CLAIMS[name])
+    plain, kept = _curves(pts, "loss"), _curves(pts, "loss_stale")
+    panels = []
+    for key in sorted(set(plain) & set(kept)):
+        common = [x for x in plain[key][0] if x in set(kept[key][0])]
+        if not common:
+            continue
+        diff, ci = _difference(_at(kept[key], common), _at(plain[key], common))
+        verdict = {1: SUPPORTED, -1: CONTRADICTED, 0: INCONCLUSIVE}[sign_of(ci)]
+        panels.append(
+            _panel(key, packet_loss=common, difference=diff, difference_ci95=ci, verdict=verdict)
+        )
+    if panels:
+        out["stale_helps"] = summarize_claim(
+            "stale_helps", panels, text=CHANNEL_CLAIMS["stale_helps"]
+        )
+    panels = []
+    for key, (x, est, reps) in _curves(pts, "jitter").items():
+        if "fixed" not in x:
+            continue
+        ref = x.index("fixed")
+        for j, model in enumerate(x):
+            if model == "fixed":
+                continue
+            diff = float(est[j] - est[ref])
+            ci = interval(reps[:, j] - reps[:, ref])
+            verdict = {-1: SUPPORTED, 1: CONTRADICTED, 0: INCONCLUSIVE}[sign_of(ci)]
+            panels.append(
+                _panel(
+                    key,
+                    delay=f"{model} - fixed",
+                    success_fixed=float(est[ref]),
+                    success_jitter=float(est[j]),
+                    difference=diff,
+                    difference_ci95=ci,
+                    verdict=verdict,
+                )
+            )
+    if panels:
+        out["jitter_hurts"] = summarize_claim(
+            "jitter_hurts", panels, text=CHANNEL_CLAIMS["jitter_hurts"]
+        )
+    return out
+
+
+# -- figures --------------------------------------------------------------------------
+JITTER_ORDER = ("fixed", "uniform", "geometric")
+
+
+def _team(team: tuple[int, int]) -> str:
+    return f"{team[0]}P/{team[1]}E"
+
+
+def channel_figures(pts, out) -> list:
+    """Per setting: `loss_<setting>` (success and mean steps against packet loss, a line
+    per team, solid without kept reports, dashed with them; a row per scenario) and
+    `jitter_<setting>` (bars per team and delay model). Error bars: the 95% bootstrap
+    intervals. Returns the files written."""
+    from analysis.figures import _legend_below, _plt, _save, protocol
+
+    plt = _plt()
+    written = []
+    for setting in sorted({p.setting for p in pts}):
+        mine = [p for p in pts if p.setting == setting]
+        loss = [p for p in mine if p.experiment in ("loss", "loss_stale")]
+        if loss:
+            scenarios = sorted({p.scenario for p in loss})
+            fig, axes = plt.subplots(
+                len(scenarios), 2, figsize=(10, 3.6 * len(scenarios)), squeeze=False
+            )
+            for row, scenario in enumerate(scenarios):
+                for col, metric in enumerate(("success", "steps")):
+                    ax = axes[row, col]
+                    for t, team in enumerate(sorted({p.team for p in loss})):
+                        for exp, style in (("loss", "-"), ("loss_stale", "--")):
+                            here = sorted(
+                                (
+                                    q
+                                    for q in loss
+                                    if (q.experiment, q.scenario, q.team) == (exp, scenario, team)
+                                ),
+                                key=lambda q: q.x,
+                            )
+                            if not here:
+                                continue
+                            y = np.array(
+                                [q.success if metric == "success" else q.steps for q in here]
+                            )
+                            err = np.abs(np.array([q.ci(metric) for q in here]).T - y)
+                            kept = "kept 3 steps" if exp == "loss_stale" else "nothing kept"
+                            ax.errorbar(
+                                [q.x for q in here],
+                                y,
+                                yerr=err,
+                                color=f"C{t}",
+                                ls=style,
+                                marker="o",
+                                ms=3,
+                                capsize=2,
+                                label=f"{_team(team)}, {kept}",
+                            )
+                    ax.set_xlabel("packet loss (delayed band)")
+                    ax.set_ylabel("success rate" if metric == "success" else "mean steps")
+                    if metric == "success":
+                        ax.set_ylim(0, 1.05)
+                    ax.set_title(f"scenario {scenario}")
+            _legend_below(fig, axes[0, 0], ncol=3)
+            fig.suptitle(
+                f"packet loss at tau = 5, with and without stale reports ({setting}, "
+                f"{protocol(loss)})\nerror bars: 95% bootstrap intervals",
+                fontsize=10,
+            )
+            fig.tight_layout(rect=(0, 0.08, 1, 1))
+            written += _save(fig, out, f"loss_{setting}")
+        jitter = [p for p in mine if p.experiment == "jitter"]
+        if jitter:
+            scenarios = sorted({p.scenario for p in jitter})
+            teams = sorted({p.team for p in jitter})
+            fig, axes = plt.subplots(
+                len(scenarios), 2, figsize=(10, 3.6 * len(scenarios)), squeeze=False
+            )
+            width = 0.8 / len(JITTER_ORDER)
+            for row, scenario in enumerate(scenarios):
+                for col, metric in enumerate(("success", "steps")):
+                    ax = axes[row, col]
+                    for m, model in enumerate(JITTER_ORDER):
+                        here = [
+                            next(
+                                (
+                                    q
+                                    for q in jitter
+                                    if (q.scenario, q.team, q.x) == (scenario, team, model)
+                                ),
+                                None,
+                            )
+                            for team in teams
+                        ]
+                        pos = [i - 0.4 + width * (m + 0.5) for i, q in enumerate(here) if q]
+                        here = [q for q in here if q]
+                        if not here:
+                            continue
+                        y = np.array([q.success if metric == "success" else q.steps for q in here])
+                        err = np.abs(np.array([q.ci(metric) for q in here]).T - y)
+                        ax.bar(pos, y, width, yerr=err, capsize=2, label=model)
+                    ax.set_xticks(range(len(teams)), [_team(t) for t in teams])
+                    ax.set_ylabel("success rate" if metric == "success" else "mean steps")
+                    if metric == "success":
+                        ax.set_ylim(0, 1.05)
+                    ax.set_title(f"scenario {scenario}")
+            _legend_below(fig, axes[0, 0], ncol=3)
+            fig.suptitle(
+                f"delay models of mean 5: fixed 5, uniform 1..9, geometric from 1 ({setting}, "
+                f"{protocol(jitter)})\nerror bars: 95% bootstrap intervals",
+                fontsize=10,
+            )
+            fig.tight_layout(rect=(0, 0.08, 1, 1))
+            written += _save(fig, out, f"jitter_{setting}")
+    return written
