@@ -498,3 +498,25 @@ def test_jitter_hurts_when_a_jittery_delay_loses_success_against_the_fixed_one()
     by = {p["delay"]: p for p in verdicts.all_verdicts(boot(better))["jitter_hurts"]["panels"]}
     assert by["uniform - fixed"]["verdict"] == "contradicted"
     assert by["geometric - fixed"]["verdict"] == "inconclusive"
+
+
+def test_compare_tells_a_steeper_decline_in_one_setting_from_the_same_one(tmp_path):
+    from analysis import compare
+    from crs_mujoco.files import write_json
+
+    def folder(name, values, setting):
+        out = tmp_path / name / "rows"
+        out.mkdir(parents=True)
+        for i, row in enumerate(curve_rows("delay", "tau", TAUS, values, setting=setting)):
+            write_json(out / f"{i}.json", row)
+        return tmp_path / name
+
+    grid = folder("grid", np.linspace(0.9, 0.1, 10), "walled-paper")
+    gentle = folder("gentle", np.linspace(0.9, 0.5, 10), "physical")
+    same = folder("same", np.linspace(0.9, 0.1, 10), "physical")
+    (row,) = compare.compare([grid], [gentle], "delay", 500)
+    assert row["says"] == "physical less steep" and row["difference_ci95"][0] > 0
+    assert row["slope_a"] == pytest.approx(-0.8 / 9) and row["slope_b"] == pytest.approx(-0.4 / 9)
+    (row,) = compare.compare([grid], [same], "delay", 500)
+    assert row["says"] == "not told apart" and row["difference"] == pytest.approx(0, abs=1e-12)
+    assert compare.main([str(grid), str(tmp_path / "none")]) == 2  # a clear error, no traceback
