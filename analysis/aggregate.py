@@ -161,6 +161,8 @@ def _x_of(experiment: str, row: dict):
         return None
     run = row["run"]
     value = run["env"][name] if name in run["env"] else run[name]
+    if isinstance(value, list):  # one value per pursuer (a heterogeneous team): a label
+        return "/".join(f"{v:g}" for v in value)
     if isinstance(value, float) and value.is_integer():
         return int(value)  # rd = 20.0 and rd = 20 are one point
     return value
@@ -398,9 +400,14 @@ def analyze(
         write_rows(out / "rows.jsonl.gz", rows)
     _write_csv(out / "table.csv", tab)
     atomic_write(out / "table.md", lambda f: f.write(table_markdown(tab).encode()))
+    from analysis.channel import channel_verdicts
     from analysis.reward_curves import reward_verdicts
 
-    verdicts = {**verdicts_mod.all_verdicts(pts), **reward_verdicts(pts)}
+    verdicts = {
+        **verdicts_mod.all_verdicts(pts),
+        **reward_verdicts(pts),
+        **channel_verdicts(pts),
+    }
     meta = {
         "bootstrap_replicates": replicates,
         "bootstrap_seed": seed,
@@ -422,8 +429,10 @@ def analyze(
     written = []
     if figures:
         from analysis import figures as figures_mod
+        from analysis.channel import channel_figures
 
         written = figures_mod.all_figures(pts, out / "figures")
+        written += channel_figures(pts, out / "figures")
     return {
         "out": out,
         "points": len(pts),

@@ -1,6 +1,7 @@
-"""Verdicts on the communication channel's experiments (docs/rules.md: Communication
-channel; presets `train/loss.toml`, `loss_stale.toml`, `jitter.toml`). Not claims of the
-paper: its section 6 names a lossy, jittery channel as the next work. Computed like the
+"""Verdicts on the experiments of the paper's future work (its section 6): the
+communication channel (docs/rules.md: Communication channel; presets `train/loss.toml`,
+`loss_stale.toml`, `jitter.toml`) and heterogeneous teams (`mixed_team.toml`). Not
+claims of the paper. Computed like the
 paper's claims (`analysis/verdicts.py`): on the point estimates and on every bootstrap
 replicate, 95% percentile intervals, per panel (a setting, a start scenario, a team).
 
@@ -12,6 +13,9 @@ replicate, 95% percentile intervals, per panel (a setting, a start scenario, a t
 3. "A jittery delay hurts more than a fixed one of the same mean" (`jitter`): per delay
    model other than `fixed`, its success minus the fixed delay's. supported: the
    interval lies below 0; contradicted: above 0 (the jitter helps).
+4. "A mixed team does better than a uniform one of the same mean radii"
+   (`mixed_team`): per panel, the success of the team whose pursuers' radii differ minus
+   that of the uniform team. supported: the interval lies above 0; contradicted: below.
 """
 
 from __future__ import annotations
@@ -36,6 +40,8 @@ CHANNEL_CLAIMS = {
     "loss_stale_monotone": "success falls as packet loss grows, reports kept 3 steps",
     "stale_helps": "keeping stale reports (3 steps) helps, over the loss values",
     "jitter_hurts": "a jittery delay hurts more than a fixed delay of the same mean (5)",
+    "mixed_team_better": "a team of one long-range and short-range pursuers does better "
+    "than a uniform team of the same mean radii",
 }
 """The channel's claims, by the key they have among the verdicts."""
 
@@ -96,6 +102,33 @@ def channel_verdicts(pts) -> dict:
     if panels:
         out["jitter_hurts"] = summarize_claim(
             "jitter_hurts", panels, text=CHANNEL_CLAIMS["jitter_hurts"]
+        )
+    panels = []
+    for key, (x, est, reps) in _curves(pts, "mixed_team").items():
+        uniform = [j for j, v in enumerate(x) if not isinstance(v, str)]  # one rd for all
+        if len(uniform) != 1:
+            continue
+        ref = uniform[0]
+        for j, radii in enumerate(x):
+            if j == ref:
+                continue
+            diff = float(est[j] - est[ref])
+            ci = interval(reps[:, j] - reps[:, ref])
+            verdict = {1: SUPPORTED, -1: CONTRADICTED, 0: INCONCLUSIVE}[sign_of(ci)]
+            panels.append(
+                _panel(
+                    key,
+                    rd=f"{radii} against {x[ref]:g}",
+                    success_uniform=float(est[ref]),
+                    success_mixed=float(est[j]),
+                    difference=diff,
+                    difference_ci95=ci,
+                    verdict=verdict,
+                )
+            )
+    if panels:
+        out["mixed_team_better"] = summarize_claim(
+            "mixed_team_better", panels, text=CHANNEL_CLAIMS["mixed_team_better"]
         )
     return out
 

@@ -15,6 +15,7 @@ EXPERIMENTS = {
         "figures": (),
     },
     "jitter": {"x": "tau_dist", "label": "delay model (mean 5)", "figures": ()},
+    "mixed_team": {"x": "rd", "label": "the pursuers' rd (rc = rd / 2)", "figures": ()},
 }
 """How the analysis reads each experiment: the x-axis field of its cells."""
 

@@ -358,7 +358,4 @@ def all_figures(pts, out: Path) -> list[Path]:
     base = [p for p in pts if p.experiment == "baselines"]
     if base:
         written += baselines_figure(base, out)
-    from analysis.channel import channel_figures
-
-    written += channel_figures(pts, out)
     return written

@@ -55,6 +55,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from analysis.experiments import x_key
+
 SUPPORTED, CONTRADICTED, INCONCLUSIVE, MIXED = "supported", "contradicted", "inconclusive", "mixed"
 CLAIMS = {
     "delay_monotone": "success falls monotonically as tau grows (Figs. 9-10)",
@@ -219,7 +221,7 @@ def _panels(pts, experiment: str) -> list[tuple[tuple, list]]:
     for p in pts:
         if p.experiment == experiment:
             groups.setdefault((p.setting, p.scenario, p.team), []).append(p)
-    return [(key, sorted(items, key=lambda p: p.x)) for key, items in sorted(groups.items())]
+    return [(key, sorted(items, key=lambda p: x_key(p.x))) for key, items in sorted(groups.items())]
 
 
 def _curves(pts, experiment: str, metric: str = "success"):
@@ -404,9 +406,6 @@ def all_verdicts(pts) -> dict:
     base = baselines(pts)
     if base:
         out["baselines"] = base
-    from analysis.channel import channel_verdicts  # it builds on this module's rules
-
-    out.update(channel_verdicts(pts))
     return out
 
 

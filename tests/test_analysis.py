@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from analysis import aggregate, verdicts
+from analysis import aggregate, channel, verdicts
 
 RNG = np.random.default_rng(0)
 
@@ -478,7 +478,7 @@ def test_stale_reports_help_when_the_kept_curve_lies_above(kept, verdict):
     rows = curve_rows("loss", "packet_loss", LOSSES, plain) + curve_rows(
         "loss_stale", "packet_loss", LOSSES, kept
     )
-    claims = verdicts.all_verdicts(boot(rows))
+    claims = channel.channel_verdicts(boot(rows))
     (panel,) = claims["stale_helps"]["panels"]
     assert panel["verdict"] == verdict
     assert panel["difference"] == pytest.approx(np.mean(kept) - np.mean(plain))
@@ -489,13 +489,13 @@ def test_stale_reports_help_when_the_kept_curve_lies_above(kept, verdict):
 def test_jitter_hurts_when_a_jittery_delay_loses_success_against_the_fixed_one():
     models = ["fixed", "uniform", "geometric"]
     rows = curve_rows("jitter", "tau_dist", models, [0.8, 0.6, 0.81])
-    claim = verdicts.all_verdicts(boot(rows))["jitter_hurts"]
+    claim = channel.channel_verdicts(boot(rows))["jitter_hurts"]
     by = {p["delay"]: p for p in claim["panels"]}
     assert by["uniform - fixed"]["verdict"] == "supported"
     assert by["uniform - fixed"]["difference"] == pytest.approx(-0.2)
     assert by["geometric - fixed"]["verdict"] == "inconclusive"
     better = curve_rows("jitter", "tau_dist", models, [0.6, 0.8, 0.6])
-    by = {p["delay"]: p for p in verdicts.all_verdicts(boot(better))["jitter_hurts"]["panels"]}
+    by = {p["delay"]: p for p in channel.channel_verdicts(boot(better))["jitter_hurts"]["panels"]}
     assert by["uniform - fixed"]["verdict"] == "contradicted"
     assert by["geometric - fixed"]["verdict"] == "inconclusive"
 
@@ -520,3 +520,15 @@ def test_compare_tells_a_steeper_decline_in_one_setting_from_the_same_one(tmp_pa
     (row,) = compare.compare([grid], [same], "delay", 500)
     assert row["says"] == "not told apart" and row["difference"] == pytest.approx(0, abs=1e-12)
     assert compare.main([str(grid), str(tmp_path / "none")]) == 2  # a clear error, no traceback
+
+
+def test_a_mixed_team_against_the_uniform_one_of_the_same_mean_radii():
+    rows = curve_rows("mixed_team", "rd", [20, [40, 10, 10]], [0.5, 0.8], team=(3, 1))
+    pts = boot(rows)
+    assert sorted(p.x for p in pts if isinstance(p.x, str)) == ["40/10/10"]
+    (panel,) = channel.channel_verdicts(pts)["mixed_team_better"]["panels"]
+    assert panel["rd"] == "40/10/10 against 20" and panel["verdict"] == "supported"
+    assert panel["difference"] == pytest.approx(0.3)
+    worse = curve_rows("mixed_team", "rd", [20, [40, 10, 10]], [0.8, 0.5], team=(3, 1))
+    (panel,) = channel.channel_verdicts(boot(worse))["mixed_team_better"]["panels"]
+    assert panel["verdict"] == "contradicted"

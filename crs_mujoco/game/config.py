@@ -105,10 +105,12 @@ class EnvConfig:
     """NP, the number of pursuers `pursuer_0..`."""
     n_evaders: int = 1
     """NE, the number of evaders `evader_0..`."""
-    rc: float = 10.0
-    """Communication delay radius (cells): within it a pursuer sees an evader's true position."""
-    rd: float = 20.0
-    """Communication distance radius (cells): beyond it a pursuer sees nothing of an evader."""
+    rc: float | tuple[float, ...] = 10.0
+    """Communication delay radius (cells): within it a pursuer sees an evader's true
+    position. One value for every pursuer, or one per pursuer (a heterogeneous team)."""
+    rd: float | tuple[float, ...] = 20.0
+    """Communication distance radius (cells): beyond it a pursuer sees nothing of an
+    evader. One value, or one per pursuer."""
     tau: int = 5
     """Communication delay (control steps) for an evader between rc and rd."""
     max_steps: int = 150
@@ -146,14 +148,16 @@ class EnvConfig:
     missing) or 'none' (obstacles stop bodies, not sight)."""
     occlude_evaders: bool = False
     """Physical mode: evaders, too, see only the pursuers in line of sight."""
-    body_radius: float = 0.4
-    """Physical mode: radius of every agent's disc, metres (a cell is one metre)."""
+    body_radius: float | tuple[float, ...] = 0.4
+    """Physical mode: radius of every agent's disc, metres (a cell is one metre); or one
+    per agent, pursuers first."""
     capture_radius: float = 1.0
     """Physical mode: an evader is captured when a pursuer's centre comes this close."""
-    pursuer_max_force: float = 4.0
-    """Physical mode: the pursuers' force limit per axis, newtons (bodies are 1 kg)."""
-    evader_max_force: float = 4.0
-    """Physical mode: the evaders' force limit per axis, newtons."""
+    pursuer_max_force: float | tuple[float, ...] = 4.0
+    """Physical mode: the pursuers' force limit per axis, newtons (bodies are 1 kg); or
+    one per pursuer."""
+    evader_max_force: float | tuple[float, ...] = 4.0
+    """Physical mode: the evaders' force limit per axis, newtons; or one per evader."""
     agent_contacts: bool = True
     """Physical mode: agents collide with each other (always with walls and obstacles)."""
     tau_dist: str = "fixed"
@@ -192,14 +196,15 @@ class EnvConfig:
                 _fail(name, value, "expected an integer >= 1")
         if not _is_int(self.tau) or self.tau < 0:
             _fail("tau", self.tau, "expected an integer >= 0 (control steps)")
-        for name in ("rc", "rd", "r0"):
-            value = getattr(self, name)
-            if not _is_real(value) or not math.isfinite(value):
-                _fail(name, value, "expected a finite number")
-        if self.rc <= 0:
+        for name in ("rc", "rd"):
+            self._check_radii(name)
+        if not _is_real(self.r0) or not math.isfinite(self.r0):
+            _fail("r0", self.r0, "expected a finite number")
+        rc, rd = self.pursuer_rc, self.pursuer_rd
+        if min(rc) <= 0:
             _fail("rc", self.rc, "expected rc > 0")
-        if self.rd < self.rc:
-            _fail("rd", self.rd, f"expected rd >= rc (rc={self.rc})")
+        if any(d < c for c, d in zip(rc, rd)):
+            _fail("rd", self.rd, f"expected rd >= rc, pursuer by pursuer (rc={self.rc})")
         if self.r0 < 0:
             _fail("r0", self.r0, "expected r0 >= 0")
         if self.scenario not in SCENARIOS or not _is_int(self.scenario):
@@ -219,6 +224,19 @@ class EnvConfig:
         self._check_physical()
         self._check_channel()
         self._check_start_positions_fit()
+
+    def _check_radii(self, name: str) -> None:
+        """rc or rd: a finite number, or a list of one finite number per pursuer (kept
+        as a tuple; one that holds a single value becomes that value)."""
+        value = getattr(self, name)
+        if isinstance(value, (list, tuple)):
+            n = self.n_pursuers
+            if len(value) != n or not all(_is_real(v) and math.isfinite(v) for v in value):
+                _fail(name, value, f"expected a finite number, or a list of {n} (one per pursuer)")
+            values = tuple(float(v) for v in value)
+            object.__setattr__(self, name, values[0] if len(set(values)) == 1 else values)
+        elif not _is_real(value) or not math.isfinite(value):
+            _fail(name, value, "expected a finite number, or a list of one per pursuer")
 
     def _check_channel(self) -> None:
         """The channel's knobs (docs/rules.md: Communication channel)."""
@@ -267,12 +285,31 @@ class EnvConfig:
         for name in ("occlude_evaders", "agent_contacts"):
             if not isinstance(getattr(self, name), bool):
                 _fail(name, getattr(self, name), "expected True or False")
+        per_agent = {
+            "body_radius": (self.n_agents, "agent"),
+            "pursuer_max_force": (self.n_pursuers, "pursuer"),
+            "evader_max_force": (self.n_evaders, "evader"),
+        }
         for name in ("body_radius", "capture_radius", "pursuer_max_force", "evader_max_force"):
             value = getattr(self, name)
+            if isinstance(value, (list, tuple)) and name in per_agent:
+                n, who = per_agent[name]
+                if len(value) != n or not all(
+                    _is_real(v) and math.isfinite(v) and v > 0 for v in value
+                ):
+                    _fail(
+                        name,
+                        value,
+                        f"expected a finite number > 0, or a list of {n} (one per {who})",
+                    )
+                values = tuple(float(v) for v in value)
+                object.__setattr__(self, name, values[0] if len(set(values)) == 1 else values)
+                continue
             if not _is_real(value) or not math.isfinite(value) or value <= 0:
                 _fail(name, value, "expected a finite number > 0")
             object.__setattr__(self, name, float(value))
-        if self.body_radius > 0.5:
+        radii = self.agent_radii
+        if max(radii) > 0.5:
             _fail(
                 "body_radius",
                 self.body_radius,
@@ -280,20 +317,25 @@ class EnvConfig:
                 "distinct cells one metre apart, and their discs must not overlap",
             )
         travel = MAX_MOVE / self.physics_substeps
-        if travel >= self.body_radius:
+        if travel >= min(radii):
             _fail(
                 "physics_substeps",
                 self.physics_substeps,
                 f"too few for body_radius="
-                f"{self.body_radius:g}: the fastest body travels {travel:g} m a substep, "
-                f"which must stay below its radius (use >= {math.floor(MAX_MOVE / self.body_radius) + 1})",
+                f"{min(radii):g}: the fastest body travels {travel:g} m a substep, "
+                f"which must stay below its radius (use >= {math.floor(MAX_MOVE / min(radii)) + 1})",
             )
-        if self.agent_contacts and self.capture_radius < 2 * self.body_radius:
+        touching = max(radii[: self.n_pursuers]) + max(radii[self.n_pursuers :])
+        if self.agent_contacts and self.capture_radius < touching:
+            least = (
+                f"{touching:g} (the largest pursuer's plus the largest evader's body_radius)"
+                if isinstance(self.body_radius, tuple)
+                else f"2 * body_radius = {touching:g}"
+            )
             _fail(
                 "capture_radius",
                 self.capture_radius,
-                f"expected >= 2 * body_radius = "
-                f"{2 * self.body_radius:g} with agent_contacts: colliding bodies keep their "
+                f"expected >= {least} with agent_contacts: colliding bodies keep their "
                 "centres that far apart, so no capture could happen",
             )
 
@@ -307,17 +349,17 @@ class EnvConfig:
                 self.arena_size,
                 f"{inside_cells} inside cells cannot hold {self.n_agents} agents on distinct cells",
             )
-        lo, hi = self.start_band
-        room = _most_band_cells(L, W, lo, hi)
         need = -(-self.n_pursuers // self.n_evaders)
-        if room < need:
-            band = f"({lo:g}, {hi:g}]"
-            raise ValueError(
-                f"EnvConfig: scenario {self.scenario} cannot be placed: with "
-                f"arena_size={self.arena_size}, rc={self.rc}, rd={self.rd} an evader has at most "
-                f"{room} inside cells at a distance in {band}, but {need} pursuer(s) must start "
-                f"there; enlarge the arena or change the radii"
-            )
+        for lo, hi in sorted(set(self.start_bands)):
+            room = _most_band_cells(L, W, lo, hi)
+            if room < need:
+                band = f"({lo:g}, {hi:g}]"
+                raise ValueError(
+                    f"EnvConfig: scenario {self.scenario} cannot be placed: with "
+                    f"arena_size={self.arena_size}, rc={self.rc}, rd={self.rd} an evader has at "
+                    f"most {room} inside cells at a distance in {band}, but {need} pursuer(s) "
+                    f"must start there; enlarge the arena or change the radii"
+                )
 
     @property
     def arena(self) -> Arena:
@@ -330,13 +372,56 @@ class EnvConfig:
         return self.n_pursuers + self.n_evaders
 
     @property
-    def start_band(self) -> tuple[float, float]:
-        """(lo, hi): a pursuer starts at a distance d with lo < d <= hi from its evader."""
-        return (0.0, float(self.rc)) if self.scenario == 1 else (float(self.rc), float(self.rd))
+    def agent_radii(self) -> tuple[float, ...]:
+        """Physical mode: each agent's body radius, pursuers first."""
+        if isinstance(self.body_radius, tuple):
+            return self.body_radius
+        return (float(self.body_radius),) * self.n_agents
 
     @property
-    def boundary_penalty(self) -> float:
-        """(rd - rc) / rc: the size of the boundary penalty and of the out-of-range shaping."""
+    def heterogeneous(self) -> bool:
+        """The pursuers differ in their radii (rc or rd is a tuple)."""
+        return isinstance(self.rc, tuple) or isinstance(self.rd, tuple)
+
+    @property
+    def pursuer_rc(self) -> tuple[float, ...]:
+        """Each pursuer's rc."""
+        if isinstance(self.rc, tuple):
+            return self.rc
+        return (float(self.rc),) * self.n_pursuers
+
+    @property
+    def pursuer_rd(self) -> tuple[float, ...]:
+        """Each pursuer's rd."""
+        if isinstance(self.rd, tuple):
+            return self.rd
+        return (float(self.rd),) * self.n_pursuers
+
+    @property
+    def start_bands(self) -> tuple[tuple[float, float], ...]:
+        """Per pursuer (lo, hi): it starts at a distance d with lo < d <= hi from its
+        evader, (0, rc] in scenario 1, (rc, rd] in scenario 2, of its own radii."""
+        if self.scenario == 1:
+            return tuple((0.0, c) for c in self.pursuer_rc)
+        return tuple(zip(self.pursuer_rc, self.pursuer_rd))
+
+    @property
+    def start_band(self) -> tuple[float, float]:
+        """(lo, hi): a pursuer starts at a distance d with lo < d <= hi from its evader
+        (every pursuer's band; `start_bands` for a heterogeneous team)."""
+        bands = set(self.start_bands)
+        if len(bands) > 1:
+            raise ValueError(
+                "the pursuers' start bands differ (heterogeneous radii): use start_bands"
+            )
+        return bands.pop()
+
+    @property
+    def boundary_penalty(self) -> float | tuple[float, ...]:
+        """(rd - rc) / rc: the size of the boundary penalty and of the out-of-range shaping
+        (per pursuer for a heterogeneous team)."""
+        if self.heterogeneous:
+            return tuple((d - c) / c for c, d in zip(self.pursuer_rc, self.pursuer_rd))
         return (self.rd - self.rc) / self.rc
 
     @property
@@ -377,6 +462,9 @@ class EnvConfig:
         """Plain JSON-ready dict of the fields."""
         out = dataclasses.asdict(self)
         out["arena_size"] = list(self.arena_size)
+        for name in ("rc", "rd", "body_radius", "pursuer_max_force", "evader_max_force"):
+            if isinstance(out[name], tuple):
+                out[name] = list(out[name])
         return out
 
     @classmethod

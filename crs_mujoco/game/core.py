@@ -454,7 +454,7 @@ def transition(
     params = as_params(config)
     config = params.shape
     NP, NE = state.pursuer_pos.shape[1], state.evader_pos.shape[1]
-    rc, rd = Params.col(params.rc, 2), Params.col(params.rd, 2)
+    rc, rd = Params.per_agent(params.rc, NE), Params.per_agent(params.rd, NE)
     p_moved, e_moved = state.pursuer_in_play, state.evader_in_play
     # Where the rules treat both teams alike (steps 1 and 4), they apply once to the
     # (B, NP + NE) agents, pursuers first; [:, :NP] and [:, NP:] are the teams.

@@ -36,6 +36,10 @@ SHAPE_FIELDS = (
 choice per batch)."""
 
 
+PER_PURSUER = "per pursuer"
+"""The dtype mark of a per-env field that may also differ between the pursuers (rc, rd)."""
+
+
 def per_env(dtype: Any) -> Any:
     """A field that may differ between the envs of a batch; `dtype` is its (B,) array's
     (`str` fields are kept as tuples)."""
@@ -52,8 +56,11 @@ class Params:
     """One config per env, or `(shape,)` when the batch is uniform."""
     history_len: int
     """max(tau) + 1: length of the evader-position ring buffer."""
-    rc: float | np.ndarray = per_env(np.float64)
-    rd: float | np.ndarray = per_env(np.float64)
+    rc: float | np.ndarray = per_env(PER_PURSUER)
+    """A scalar (every env and pursuer), (B,) per env, or, when some env's pursuers
+    differ in their radii, (B, NP) per env and pursuer ((1, NP) for a uniform batch):
+    read it through `Params.per_pursuer` / `Params.per_agent`."""
+    rd: float | np.ndarray = per_env(PER_PURSUER)
     tau: int | np.ndarray = per_env(np.int64)
     r0: float | np.ndarray = per_env(np.float64)
     max_steps: int | np.ndarray = per_env(np.int64)
@@ -106,6 +113,24 @@ class Params:
         )
 
     @staticmethod
+    def per_pursuer(value, ndim: int):
+        """rc or rd broadcasting against (B, NP, ...) of `ndim` dims: a scalar as it is,
+        (B,) as (B, 1, ...), (B, NP) as (B, NP, 1, ...)."""
+        if np.ndim(value) == 2:
+            return np.reshape(value, np.shape(value) + (1,) * (ndim - 2))
+        return Params.col(value, ndim)
+
+    @staticmethod
+    def per_agent(value, n_evaders: int):
+        """rc or rd per agent, broadcasting against (B, NP + NE): each pursuer its own,
+        each evader the mean over the pursuers (docs/rules.md: Heterogeneous teams); a
+        scalar or (B,) value as `col(value, 2)`."""
+        if np.ndim(value) == 2:
+            mean = np.mean(value, axis=1, keepdims=True)
+            return np.concatenate([value, np.repeat(mean, n_evaders, axis=1)], axis=1)
+        return Params.col(value, 2)
+
+    @staticmethod
     def col(value, ndim: int):
         """A scalar as it is; a (B,) array reshaped to broadcast against (B, ...) of `ndim` dims."""
         if isinstance(value, (int, float)) or np.ndim(value) == 0:  # a uniform batch's scalar
@@ -129,6 +154,10 @@ _DTYPES = {f.name: f.metadata["dtype"] for f in dataclasses.fields(Params) if "d
 
 
 def _scalar(value: Any, dtype: Any) -> Any:
+    if dtype is PER_PURSUER:
+        if isinstance(value, tuple):
+            return np.asarray(value, dtype=np.float64)[None]  # (1, NP)
+        return np.float64(value).item()
     return value if dtype is str else dtype(value).item()
 
 
@@ -170,6 +199,11 @@ def batch_params(configs: EnvConfig | Sequence[EnvConfig], num_envs: int) -> Par
     def column(name: str) -> Any:
         values = [getattr(c, name) for c in configs]
         dtype = _DTYPES[name]
+        if dtype is PER_PURSUER:
+            if any(isinstance(v, tuple) for v in values):
+                n = first.n_pursuers
+                return np.stack([np.broadcast_to(np.asarray(v, np.float64), (n,)) for v in values])
+            return np.array(values, dtype=np.float64)
         return tuple(values) if dtype is str else np.array(values, dtype=dtype)
 
     return Params(

@@ -123,9 +123,9 @@ def perceive(
     in_play = evader_in_play[:, None, :]
     if visible is not None:
         in_play = in_play & visible
-    fresh = (true_d <= Params.col(rc, 3)) & in_play
+    fresh = (true_d <= Params.per_pursuer(rc, 3)) & in_play
     late = (t >= tau)[:, None, None] & in_play  # a delayed position exists from t = tau on
-    delayed = (true_d <= Params.col(rd, 3)) & late & ~fresh
+    delayed = (true_d <= Params.per_pursuer(rd, 3)) & late & ~fresh
 
     position = np.where(fresh[..., None], evader_pos[:, None], p)
     # fresh and delayed exclude each other: MISSING - 2 fresh - delayed picks the regime.
@@ -247,8 +247,8 @@ class ChannelSensor:
         true_d = distance(p, evader_pos[:, None, :, :])
         in_play = evader_in_play[:, None, :]
         seen = in_play if visible is None else in_play & visible
-        in_rc = true_d <= Params.col(params.rc, 3)
-        in_rd = true_d <= Params.col(params.rd, 3)
+        in_rc = true_d <= Params.per_pursuer(params.rc, 3)
+        in_rd = true_d <= Params.per_pursuer(params.rd, 3)
         delay = draw_delay(params, noise[..., 0])
         lost = noise[..., 1] < Params.col(params.packet_loss, 3)
         fresh = in_rc & seen & ~(lost & Params.col(params.loss_in_fresh, 3))

@@ -104,23 +104,18 @@ class StartSampler:
         self.config = config
         self.arena = config.arena
         L, W = config.arena_size
-        a, start, length = band_runs(*config.start_band)
-        self._run_a, self._run_start = a, start
-        self._run_end = np.cumsum(length)
-        """Offsets of the band up to the end of each run (in the band's order)."""
-        self._run_first = self._run_end - length
-        """Index of each run's first offset in the band's order."""
-        self.K = int(self._run_end[-1]) if len(length) else 0
-        """The number of offsets in the band."""
-        # only these offsets can land inside the arena from an inside cell
-        near = runs_within(band_runs(*config.start_band, limit=L - 2), W - 2)
-        self.reachable = expand_runs(near)
-        """(R, 2) int64: the band offsets with |dx| <= L - 2 and |dy| <= W - 2, in order."""
+        bands = {band: _Band(*band, L, W) for band in set(config.start_bands)}
+        self.bands = [bands[band] for band in config.start_bands]
+        """Each pursuer's start band (one object per distinct band)."""
+        first = self.bands[0]
+        self.K, self.reachable = first.K, first.reachable
+        """The first pursuer's band: its number of offsets and (R, 2) the offsets that
+        can land inside (every pursuer's, without heterogeneous radii)."""
 
     def offset(self, k: np.ndarray) -> np.ndarray:
-        """The k-th offsets of the band (`band_offsets(*start_band)[k]`). Returns (..., 2)."""
-        run = np.searchsorted(self._run_end, k, side="right")  # empty runs are skipped
-        return np.stack([self._run_a[run], self._run_start[run] + (k - self._run_first[run])], -1)
+        """The k-th offsets of the first pursuer's band (`band_offsets(*start_band)[k]`).
+        Returns (..., 2)."""
+        return self.bands[0].offset(k)
 
     def sample(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
         """One env: returns (pursuer_pos (NP, 2), evader_pos (NE, 2)) int64 cells."""
@@ -160,7 +155,7 @@ class StartSampler:
         cfg = self.config
         L, W = cfg.arena_size
         NP, NE = cfg.n_pursuers, cfg.n_evaders
-        E, K = len(u), self.K
+        E = len(u)
         n_inside = (L - 1) * (W - 1)
         cells = np.minimum((u[:, :NE] * n_inside).astype(np.int64), n_inside - 1)
         evaders = np.stack([cells // (W - 1) + 1, cells % (W - 1) + 1], -1)
@@ -187,10 +182,12 @@ class StartSampler:
             return free
 
         for i in range(NP):
+            band = self.bands[i]
+            K = band.K
             base = NE + i * (TRIES + 1)
             evader = evaders[:, i % NE]
             picks = np.minimum((u[:, base : base + TRIES] * K).astype(np.int64), K - 1)
-            tries = evader[:, None, :] + self.offset(picks)  # (E, TRIES, 2)
+            tries = evader[:, None, :] + band.offset(picks)  # (E, TRIES, 2)
             hit = free_cells(tries)
             found = hit.any(-1)
             cell = tries[rows, hit.argmax(-1)]
@@ -198,7 +195,7 @@ class StartSampler:
             if len(lost):
                 # Enumerate the free band cells of the (rare) envs whose tries all missed
                 # (offsets that cannot land inside are never free: they are left out).
-                candidates = evader[lost, None, :] + self.reachable  # (lost, R, 2)
+                candidates = evader[lost, None, :] + band.reachable  # (lost, R, 2)
                 free = free_cells(candidates, lost)
                 n_free = free.sum(-1)
                 ok[lost[n_free == 0]] = False
@@ -211,3 +208,27 @@ class StartSampler:
             pursuers[:, i] = cell
             taken.append(cell)
         return pursuers, evaders, ok
+
+
+class _Band:
+    """A start band's lattice offsets (lo < |offset| <= hi), never listed whole: the k-th
+    offset in the band's order is found from its runs (`band_runs`)."""
+
+    def __init__(self, lo: float, hi: float, L: int, W: int) -> None:
+        a, start, length = band_runs(lo, hi)
+        self._run_a, self._run_start = a, start
+        self._run_end = np.cumsum(length)
+        """Offsets of the band up to the end of each run (in the band's order)."""
+        self._run_first = self._run_end - length
+        """Index of each run's first offset in the band's order."""
+        self.K = int(self._run_end[-1]) if len(length) else 0
+        """The number of offsets in the band."""
+        # only these offsets can land inside the arena from an inside cell
+        near = runs_within(band_runs(lo, hi, limit=L - 2), W - 2)
+        self.reachable = expand_runs(near)
+        """(R, 2) int64: the band offsets with |dx| <= L - 2 and |dy| <= W - 2, in order."""
+
+    def offset(self, k: np.ndarray) -> np.ndarray:
+        """The k-th offsets of the band (`band_offsets(lo, hi)[k]`). Returns (..., 2)."""
+        run = np.searchsorted(self._run_end, k, side="right")  # empty runs are skipped
+        return np.stack([self._run_a[run], self._run_start[run] + (k - self._run_first[run])], -1)

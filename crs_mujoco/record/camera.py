@@ -75,7 +75,7 @@ class _Framing:
         margin = (arena_extent - arena.extent) / 2  # what the arena view shows past a side
         self.lo = (-margin, -margin)
         self.hi = (arena.size[0] + margin, arena.size[1] + margin)
-        self.ring_pad = max(AGENT_PAD, config.rd + RING_PAD)
+        self.ring_pad = max(AGENT_PAD, max(config.pursuer_rd) + RING_PAD)
 
     def boxes(self, frames: Sequence[Frame], rings: bool) -> tuple[np.ndarray, np.ndarray]:
         """(T, 2) lo and hi corners per frame of the agents in play (of all agents where

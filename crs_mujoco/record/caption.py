@@ -82,3 +82,13 @@ def delay_caption(cfg: EnvConfig) -> str:
     if cfg.max_report_age:
         parts.append(f"keep {cfg.max_report_age}")
     return "   ".join(parts)
+
+
+def radii_caption(cfg: EnvConfig) -> str:
+    """`rc = 10   rd = 20`, or each pursuer's radii for a heterogeneous team
+    (`rc = 20/5/5   rd = 40/10/10`)."""
+
+    def one(value) -> str:
+        return "/".join(f"{v:g}" for v in value) if isinstance(value, tuple) else f"{value:g}"
+
+    return f"rc = {one(cfg.rc)}   rd = {one(cfg.rd)}"

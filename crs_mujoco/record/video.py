@@ -55,7 +55,7 @@ from crs_mujoco.record.camera import (
     agents_views,
     perspective_camera,
 )
-from crs_mujoco.record.caption import caption_band, caption_rows, delay_caption
+from crs_mujoco.record.caption import caption_band, caption_rows, delay_caption, radii_caption
 from crs_mujoco.record.draw import SceneDrawer
 from crs_mujoco.record.gl import install_hint, select_gl_backend
 from crs_mujoco.record.style import PALETTE, REGIME_RGBA
@@ -230,6 +230,9 @@ class TraceRenderer:
         self._rgba = model.geom_rgba[self._geom_ids].copy()
         """(N, 4) the MJCF colours of the agents, pursuers first."""
         self._radius = model.geom_size[self._geom_ids, 0].copy()
+        if config.physical:  # the bodies' own radii (one per agent, or one for all)
+            self._radius = np.asarray(config.agent_radii, dtype=np.float64)
+            model.geom_size[self._geom_ids, 0] = self._radius
         self._origin = self.physics.world_origin()[0]
         self._band_text: tuple[str, str] | None = None
         self._band_image: np.ndarray | None = None
@@ -329,7 +332,7 @@ class TraceRenderer:
     def _caption(self, frame: Frame) -> tuple[str, str]:
         cfg = self.config
         return (
-            f"t = {frame.t}    rc = {cfg.rc:g}   rd = {cfg.rd:g}   {delay_caption(cfg)}",
+            f"t = {frame.t}    {radii_caption(cfg)}   {delay_caption(cfg)}",
             f"captured {int(frame.evader_captured.sum())}/{cfg.n_evaders}",
         )
 
@@ -345,12 +348,13 @@ class TraceRenderer:
         pursuers = frame.pursuer_pos.astype(np.float64) + self._origin
         evaders = frame.evader_pos.astype(np.float64) + self._origin
         # Rings around each pursuer in play.
+        rc, rd = cfg.pursuer_rc, cfg.pursuer_rd  # each pursuer's own radii
         for i in np.flatnonzero(frame.pursuer_in_play):
             self.draw.polyline(
-                pursuers[i] + cfg.rc * _UNIT_CIRCLE, "ring", PALETTE["rc_ring"], RING_PX
+                pursuers[i] + rc[i] * _UNIT_CIRCLE, "ring", PALETTE["rc_ring"], RING_PX
             )
             self.draw.polyline(
-                pursuers[i] + cfg.rd * _UNIT_CIRCLE,
+                pursuers[i] + rd[i] * _UNIT_CIRCLE,
                 "ring",
                 PALETTE["rd_ring"],
                 RING_PX,

@@ -188,7 +188,7 @@ class BatchedPursuit:
         items: list[dict] = []
         if self._obstacle_kind == "map":
             items = load_map(self._obstacle_arg, cfg.arena_size)
-            self._excluded = excluded_cells(items, cfg.arena_size, cfg.body_radius)[None]
+            self._excluded = excluded_cells(items, cfg.arena_size, max(cfg.agent_radii))[None]
         elif self._obstacle_kind == "random":  # placeholders until each episode draws its own
             items = episode_obstacles(np.zeros((1, 2)), self._obstacle_arg, cfg.arena_size)[0]
         return PhysicalArenas(self.params, self.num_envs, [items] * self.num_envs)
@@ -206,7 +206,7 @@ class BatchedPursuit:
             self.physics.set_obstacles(int(b), items, forward=False)
         centre = np.array([[o["center"] for o in items] for items in drawn])
         half = np.array([[o["half_size"] for o in items] for items in drawn])
-        return excluded_cells_of_boxes(centre, half, cfg.arena_size, cfg.body_radius)
+        return excluded_cells_of_boxes(centre, half, cfg.arena_size, max(cfg.agent_radii))
 
     # -- state ------------------------------------------------------------------------
     def obstacles(self, env_index: int) -> list[dict]:

@@ -114,10 +114,11 @@ class PhysicalArenas:
             for j, name in enumerate(names):
                 bodies[b, j] = self.model.body(f"block_{b // TILE_BLOCK}/env_{b}/{name}/body").id
         self.mass = self.model.body_mass[bodies]  # (B, N)
-        force = np.where(
-            np.arange(n) < self.n_pursuers,
-            config.pursuer_max_force,
-            config.evader_max_force,
+        force = np.concatenate(
+            [
+                np.broadcast_to(config.pursuer_max_force, (self.n_pursuers,)),
+                np.broadcast_to(config.evader_max_force, (n - self.n_pursuers,)),
+            ]
         )
         self.max_force = np.broadcast_to(force[None, :, None], (num_envs, n, 2)).copy()
         self.model.actuator_gear[:, 0] = self.max_force.reshape(-1)
@@ -138,8 +139,12 @@ class PhysicalArenas:
         self.margin = MAX_MOVE / self.substeps  # below body_radius (EnvConfig checks)
         agent_geoms = self._agent_of_geom >= 0
         self.radius = config.body_radius
-        self.model.geom_size[agent_geoms, 0] = self.radius - self.margin
-        self.model.geom_rbound[agent_geoms] = self.radius - self.margin
+        self.radii = np.broadcast_to(np.asarray(config.agent_radii), (num_envs, n)).copy()
+        """(B, N) each agent's body radius, metres."""
+        sphere = (self.radii - self.margin).reshape(-1)
+        order = self._geom_of_agent.reshape(-1)
+        self.model.geom_size[order, 0] = sphere
+        self.model.geom_rbound[order] = sphere
         self.model.geom_margin[agent_geoms] = self.margin
         if not config.agent_contacts:
             self.model.geom_contype[agent_geoms] = 2
@@ -323,6 +328,6 @@ class PhysicalArenas:
         L, W = self.config.arena_size
         x, y = track[..., 0], track[..., 1]
         gap = np.minimum(np.minimum(x, L - x), np.minimum(y, W - y))  # (S, B, N)
-        touched = (gap < self.radius).any(axis=0)
+        touched = (gap < self.radii).any(axis=0)
         touched &= self._walled[:, None] & ~self._frozen
         return touched

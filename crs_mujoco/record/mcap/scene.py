@@ -182,11 +182,12 @@ class _SceneParts:
                     )
                     self.agent[(role, j, in_play)] = agent
         self.sensor: list[SceneEntity] = []
-        for name in self.pursuers:
+        for i, name in enumerate(self.pursuers):
             sensor = SceneEntity(frame_id=WORLD, id=f"{name}/sensor")
             # Ring points are relative to the pursuer: the same bytes every frame, which
-            # zstd folds; only the pose moves.
-            for radius, rgba in ((cfg.rc, RC_RING_RGBA), (cfg.rd, RD_RING_RGBA)):
+            # zstd folds; only the pose moves. Each pursuer has its own radii.
+            rings = ((cfg.pursuer_rc[i], RC_RING_RGBA), (cfg.pursuer_rd[i], RD_RING_RGBA))
+            for radius, rgba in rings:
                 sensor.lines.append(_line(LinePrimitive.LINE_LOOP, radius * _CIRCLE, rgba, 0.25))
             self.sensor.append(sensor)
         self.link = {
