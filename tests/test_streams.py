@@ -78,7 +78,9 @@ class LossySensor:
 
     draws = 1
 
-    def perceive(self, params, pursuer_pos, evader_pos, evader_in_play, history, t, visible, noise):
+    def perceive(
+        self, params, pursuer_pos, evader_pos, evader_in_play, history, t, visible, noise, reports
+    ):
         lost = noise[..., 0] < 0.5
         return perceive(
             pursuer_pos,
