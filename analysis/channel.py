@@ -143,8 +143,9 @@ def _team(team: tuple[int, int]) -> str:
 
 def channel_figures(pts, out) -> list:
     """Per setting: `loss_<setting>` (success and mean steps against packet loss, a line
-    per team, solid without kept reports, dashed with them; a row per scenario) and
-    `jitter_<setting>` (bars per team and delay model). Error bars: the 95% bootstrap
+    per team, solid without kept reports, dashed with them; a row per scenario),
+    `jitter_<setting>` (bars per team and delay model) and `mixed_team_<setting>` (bars
+    per scenario and team, uniform and mixed radii). Error bars: the 95% bootstrap
     intervals. Returns the files written."""
     from analysis.figures import _legend_below, _plt, _save, protocol
 
@@ -245,4 +246,35 @@ def channel_figures(pts, out) -> list:
             )
             fig.tight_layout(rect=(0, 0.08, 1, 1))
             written += _save(fig, out, f"jitter_{setting}")
+        mixed = [p for p in mine if p.experiment == "mixed_team"]
+        if mixed:
+            panels = sorted({(p.scenario, p.team) for p in mixed})
+            radii = sorted({p.x for p in mixed}, key=lambda x: (isinstance(x, str), str(x)))
+            fig, axes = plt.subplots(1, 2, figsize=(10, 3.8), squeeze=False)
+            width = 0.8 / len(radii)
+            for col, metric in enumerate(("success", "steps")):
+                ax = axes[0, col]
+                for m, x in enumerate(radii):
+                    here = [
+                        next((q for q in mixed if (q.scenario, q.team, q.x) == (*k, x)), None)
+                        for k in panels
+                    ]
+                    pos = [i - 0.4 + width * (m + 0.5) for i, q in enumerate(here) if q]
+                    here = [q for q in here if q]
+                    y = np.array([q.success if metric == "success" else q.steps for q in here])
+                    err = np.abs(np.array([q.ci(metric) for q in here]).T - y)
+                    label = f"rd = {x}" if isinstance(x, str) else f"rd = {x:g} each"
+                    ax.bar(pos, y, width, yerr=err, capsize=2, label=label)
+                ax.set_xticks(range(len(panels)), [f"sc. {s}, {_team(t)}" for s, t in panels])
+                ax.set_ylabel("success rate" if metric == "success" else "mean steps")
+                if metric == "success":
+                    ax.set_ylim(0, 1.05)
+            _legend_below(fig, axes[0, 0], ncol=2)
+            fig.suptitle(
+                f"a mixed team against a uniform one of the same mean radii ({setting}, "
+                f"{protocol(mixed)})\nerror bars: 95% bootstrap intervals",
+                fontsize=10,
+            )
+            fig.tight_layout(rect=(0, 0.1, 1, 1))
+            written += _save(fig, out, f"mixed_team_{setting}")
     return written
