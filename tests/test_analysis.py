@@ -532,3 +532,36 @@ def test_a_mixed_team_against_the_uniform_one_of_the_same_mean_radii():
     worse = curve_rows("mixed_team", "rd", [20, [40, 10, 10]], [0.8, 0.5], team=(3, 1))
     (panel,) = channel.channel_verdicts(boot(worse))["mixed_team_better"]["panels"]
     assert panel["verdict"] == "contradicted"
+
+
+def test_analyze_draws_and_judges_the_section_6_experiments(tmp_path):
+    """`python -m analysis` on rows of the channel's and the mixed-team presets writes
+    their verdicts and one figure per experiment family and setting."""
+    from crs_mujoco.files import write_json
+
+    rows = (
+        curve_rows("loss", "packet_loss", LOSSES, [0.7, 0.6, 0.5, 0.4, 0.3], setting="physical")
+        + curve_rows(
+            "loss_stale", "packet_loss", LOSSES, [0.8, 0.7, 0.6, 0.5, 0.4], setting="physical"
+        )
+        + curve_rows(
+            "jitter",
+            "tau_dist",
+            ["fixed", "uniform", "geometric"],
+            [0.7, 0.6, 0.7],
+            setting="physical",
+        )
+        + curve_rows(
+            "mixed_team", "rd", [20, [40, 10, 10]], [0.6, 0.7], team=(3, 1), setting="physical"
+        )
+    )
+    folder = tmp_path / "sweep" / "rows"
+    folder.mkdir(parents=True)
+    for i, row in enumerate(rows):
+        write_json(folder / f"{i}.json", row)
+    aggregate.analyze([tmp_path / "sweep"], tmp_path / "out", replicates=200)
+    claims = json.loads((tmp_path / "out" / "verdicts.json").read_text())["claims"]
+    assert {"loss_monotone", "stale_helps", "jitter_hurts", "mixed_team_better"} <= set(claims)
+    figures = {p.name for p in (tmp_path / "out" / "figures").iterdir()}
+    for stem in ("loss_physical", "jitter_physical", "mixed_team_physical"):
+        assert f"{stem}.png" in figures
