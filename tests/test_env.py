@@ -28,6 +28,19 @@ CONFIGS = {
     "default": EnvConfig(),
     "wall-halfplane": EnvConfig(boundary="wall", pursuer_mask="halfplane", evader_mask="halfplane"),
     "3v2": EnvConfig(n_pursuers=3, n_evaders=2),
+    # the channel (lossy, jittery, stale reports, ages in the observation) and a
+    # heterogeneous team (docs/rules.md: Communication channel, Heterogeneous teams)
+    "channel-mixed-team": EnvConfig(
+        n_pursuers=3,
+        rc=[15, 5, 5],
+        rd=[30, 10, 10],
+        tau=8,
+        tau_dist="geometric",
+        packet_loss=0.3,
+        max_report_age=6,
+        observation="paper+regime",
+        boundary="wall",
+    ),
 }
 PHYSICAL = {
     "physical-pillars": EnvConfig(dynamics="physical", obstacles="pillars", scenario=2),

@@ -59,6 +59,15 @@ def test_pursuer_paper_regime_appends_flags_per_evader():
         age=np.array([[[7, -1, 0]]]),
     )
     assert stale.tolist()[0][0][8:12] == f32([0, 0, 1, 0.7])
+    old = pursuer_observation(
+        own,
+        perceived,
+        np.array([[[STALE, MISSING, FRESH]]], np.int8),
+        (40, 20),
+        "paper+regime",
+        age=np.array([[[35, -1, 0]]]),
+    )
+    assert old.tolist()[0][0][11] == 2.0  # capped at 20 steps: within the Box's bound
     with pytest.raises(ValueError, match="age"):
         pursuer_observation(own, perceived, regime, (40, 20), "paper+regime")
     plain = pursuer_observation(own, perceived, regime, (40, 20), "paper")

@@ -6,7 +6,8 @@ a missing one padded with the pursuer's own position; an evader's others are the
 pursuers, one out of play (or out of sight, with `occlude_evaders`) padded with the
 evader's own position. 'paper+regime' appends, for a pursuer, four numbers per evader:
 the flags (fresh, delayed, stale) and the perceived position's age in steps divided by
-`AGE_SCALE` (0 where missing, when all three flags are 0). 'paper+velocity' (physical
+`AGE_SCALE`, ages above `AGE_CAP` read as `AGE_CAP` (0 where missing, when all three
+flags are 0). 'paper+velocity' (physical
 mode) appends every agent's own velocity,
 cells per control step divided by the longest move (`MAX_MOVE`, 2), so in [-1, 1]
 while the body moves no faster than it is ever commanded to.
@@ -28,6 +29,9 @@ from crs_mujoco.game.sensor import DELAYED, FRESH, STALE
 
 AGE_SCALE = 10.0
 """'paper+regime' divides ages by this many steps (the paper's longest delay)."""
+AGE_CAP = 20
+"""Ages above this many steps read as this many (the scaled age stays within 2, the
+observation Box's bound)."""
 REGIME_FEATURES = 4
 """'paper+regime' numbers per evader: fresh, delayed, stale flags and the scaled age."""
 
@@ -70,7 +74,7 @@ def pursuer_observation(
         if age is None:
             raise ValueError("observation 'paper+regime' needs the perceived positions' age")
         B, NP = own_pos.shape[:2]
-        scaled = np.maximum(age, 0) / AGE_SCALE
+        scaled = np.clip(age, 0, AGE_CAP) / AGE_SCALE
         features = np.stack([regime == FRESH, regime == DELAYED, regime == STALE, scaled], -1)
         out = np.concatenate([out, features.astype(np.float32).reshape(B, NP, -1)], axis=-1)
     return _with_velocity(out, velocity if mode == "paper+velocity" else None)
