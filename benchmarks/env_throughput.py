@@ -10,15 +10,17 @@ machine drifts from minute to minute):
 3. The peer, PettingZoo SISL `pursuit_v6.parallel_env` (PettingZoo 1.28 retired
    `pursuit_v5`) on a 100 x 100 grid with 2 pursuers and 1 evader, uniform random moves,
    reset whenever `env.agents` is empty.
-4. The physical mode (docs/rules.md: Physical mode): `BatchedPursuit` at 1024 envs of
+4. The same at 1024 envs over a lossy channel (`CHANNEL`: uniform delays, 30% loss,
+   reports kept 3 steps), beside the paper's.
+5. The physical mode (docs/rules.md: Physical mode): `BatchedPursuit` at 1024 envs of
    `EnvConfig(dynamics="physical", boundary="wall")` (10 substeps a control step, the
    default), without obstacles and with `obstacles="random:4"` (4 boxes an arena, line
    of sight cast every step), uniform random moves; and the seconds MuJoCo's `mj_step`
    took in those steps (MuJoCo's own timer): its floor, the rate the physical mode
    would reach with everything but MuJoCo's step free.
-5. The physics peer, VMAS `simple_tag` (2 adversaries, 1 good agent, 2 landmarks, 1024
+6. The physics peer, VMAS `simple_tag` (2 adversaries, 1 good agent, 2 landmarks, 1024
    envs, CPU, one torch thread, uniform random continuous actions; `physics_peer.py`).
-6. Memory of a fresh subprocess that builds `BatchedPursuit(EnvConfig(tau=10), 1024)`,
+7. Memory of a fresh subprocess that builds `BatchedPursuit(EnvConfig(tau=10), 1024)`,
    resets it and runs 200 steps (VmRSS and peak VmHWM from /proc/self/status), and the
    same for the physical mode with `random:4` obstacles.
 
@@ -50,6 +52,7 @@ FULL_STEPS = {
     "batched_1": 4000,
     "batched_64": 4000,
     "batched_1024": 500,
+    "channel_1024": 500,
     "pursuit_env": 8000,
     "sisl": 8000,
     "physical_1024": 40,
@@ -76,6 +79,9 @@ TARGET_PHYSICAL_RATIO = 1.0
 """The physical mode at 1024 envs, with and without obstacles, must step at least as
 fast as VMAS simple_tag at 1024 envs, measured side by side in one run."""
 PHYSICAL = {"physical_1024": {}, "physical_obstacles_1024": {"obstacles": "random:4"}}
+CHANNEL = {"tau_dist": "uniform", "packet_loss": 0.3, "max_report_age": 3}
+"""The channel benchmark's EnvConfig knobs (docs/rules.md: Communication channel): two
+uniforms drawn per link and step, the reports kept in the state."""
 """The physical-mode benchmarks: EnvConfig knobs on top of dynamics='physical' and walls."""
 
 MEMORY_PROBE_ENVS = 1024
@@ -164,16 +170,24 @@ def physical_config(key: str):
 
 
 def make_batched(
-    num_envs: int, steps: int, warmup_steps: int, seed: int, physical: str | None = None
+    num_envs: int,
+    steps: int,
+    warmup_steps: int,
+    seed: int,
+    physical: str | None = None,
+    channel: bool = False,
 ) -> Bench:
-    """BatchedPursuit of EnvConfig() or, with `physical` (a key of PHYSICAL), of that
-    physical-mode config."""
+    """BatchedPursuit of EnvConfig(), with `physical` (a key of PHYSICAL) of that
+    physical-mode config, or with `channel` of EnvConfig(**CHANNEL)."""
     import numpy as np
 
     from crs_mujoco import BatchedPursuit, EnvConfig
     from crs_mujoco.game.moves import N_EVADER_MOVES, N_PURSUER_MOVES
 
-    cfg = EnvConfig() if physical is None else physical_config(physical)
+    if channel:
+        cfg = EnvConfig(**CHANNEL)
+    else:
+        cfg = EnvConfig() if physical is None else physical_config(physical)
     t0 = time.perf_counter()
     env = BatchedPursuit(cfg, num_envs)
     build_s = time.perf_counter() - t0
@@ -191,8 +205,10 @@ def make_batched(
         return time.perf_counter() - t
 
     what = "" if physical is None else f", physical, obstacles={cfg.obstacles}"
+    if channel:
+        what = ", channel: " + ", ".join(f"{k}={v}" for k, v in CHANNEL.items())
     return Bench(
-        key=physical or f"batched_{num_envs}",
+        key="channel_1024" if channel else (physical or f"batched_{num_envs}"),
         name=f"BatchedPursuit ({num_envs} env{'s' if num_envs > 1 else ''}{what})",
         num_envs=num_envs,
         steps=steps,
@@ -340,6 +356,15 @@ def evaluate(results: dict[str, Any], memory: dict[str, Any]) -> list[dict[str, 
             "result": verdict(None if b1024 is None else b1024 >= TARGET_BATCHED_1024),
         }
     )
+    channel = med.get("channel_1024")
+    if channel and b1024:
+        targets.append(
+            {
+                "target": "(info) BatchedPursuit at 1024 envs over the lossy channel, against the paper's",
+                "measured": f"{fmt_rate(channel)} env-steps/s ({channel / b1024:.2f}x)",
+                "result": "info",
+            }
+        )
     targets.append(
         {
             "target": f"PursuitEnv >= {TARGET_PURSUIT_ENV_RATIO:g}x SISL (side by side)",
@@ -547,6 +572,11 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
         key = f"batched_{n}"
         print(f"building BatchedPursuit({n}) ...", flush=True)
         benches.append(make_batched(n, steps[key], warm(key), args.seed))
+    if not args.physical_only:
+        print("building BatchedPursuit(1024, channel) ...", flush=True)
+        benches.append(
+            make_batched(1024, steps["channel_1024"], warm("channel_1024"), args.seed, channel=True)
+        )
     sisl_skipped = None
     if not args.physical_only:
         print("building PursuitEnv ...", flush=True)
