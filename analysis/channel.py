@@ -54,6 +54,39 @@ def _difference(a: tuple, b: tuple) -> tuple[float, list[float]]:
     return est, interval(reps)
 
 
+def _against_reference(curves: dict, is_reference, names, label, better: int) -> list[dict]:
+    """Per panel with exactly one reference point (`is_reference(x)`), each other point's
+    success minus the reference's with its interval; supported where the interval lies
+    on the claim's side of 0 (`better`: +1 above, -1 below), contradicted on the other.
+    names: the panel keys of (the comparison's label, the reference's and the other's
+    success)."""
+    panels = []
+    for key, (x, est, reps) in curves.items():
+        refs = [j for j, v in enumerate(x) if is_reference(v)]
+        if len(refs) != 1:
+            continue
+        ref = refs[0]
+        for j, value in enumerate(x):
+            if j == ref:
+                continue
+            ci = interval(reps[:, j] - reps[:, ref])
+            side = sign_of(ci) * better
+            panels.append(
+                _panel(
+                    key,
+                    **{
+                        names[0]: label(value, x[ref]),
+                        names[1]: float(est[ref]),
+                        names[2]: float(est[j]),
+                    },
+                    difference=float(est[j] - est[ref]),
+                    difference_ci95=ci,
+                    verdict={1: SUPPORTED, -1: CONTRADICTED, 0: INCONCLUSIVE}[side],
+                )
+            )
+    return panels
+
+
 def channel_verdicts(pts) -> dict:
     """The channel's claims found among the points (an experiment not run gives none)."""
     out: dict[str, dict] = {}
@@ -77,55 +110,24 @@ def channel_verdicts(pts) -> dict:
         out["stale_helps"] = summarize_claim(
             "stale_helps", panels, text=CHANNEL_CLAIMS["stale_helps"]
         )
-    panels = []
-    for key, (x, est, reps) in _curves(pts, "jitter").items():
-        if "fixed" not in x:
-            continue
-        ref = x.index("fixed")
-        for j, model in enumerate(x):
-            if model == "fixed":
-                continue
-            diff = float(est[j] - est[ref])
-            ci = interval(reps[:, j] - reps[:, ref])
-            verdict = {-1: SUPPORTED, 1: CONTRADICTED, 0: INCONCLUSIVE}[sign_of(ci)]
-            panels.append(
-                _panel(
-                    key,
-                    delay=f"{model} - fixed",
-                    success_fixed=float(est[ref]),
-                    success_jitter=float(est[j]),
-                    difference=diff,
-                    difference_ci95=ci,
-                    verdict=verdict,
-                )
-            )
+    panels = _against_reference(
+        _curves(pts, "jitter"),
+        is_reference=lambda x: x == "fixed",
+        names=("delay", "success_fixed", "success_jitter"),
+        label=lambda x, ref: f"{x} - {ref}",
+        better=-1,  # the claim: jitter lowers success
+    )
     if panels:
         out["jitter_hurts"] = summarize_claim(
             "jitter_hurts", panels, text=CHANNEL_CLAIMS["jitter_hurts"]
         )
-    panels = []
-    for key, (x, est, reps) in _curves(pts, "mixed_team").items():
-        uniform = [j for j, v in enumerate(x) if not isinstance(v, str)]  # one rd for all
-        if len(uniform) != 1:
-            continue
-        ref = uniform[0]
-        for j, radii in enumerate(x):
-            if j == ref:
-                continue
-            diff = float(est[j] - est[ref])
-            ci = interval(reps[:, j] - reps[:, ref])
-            verdict = {1: SUPPORTED, -1: CONTRADICTED, 0: INCONCLUSIVE}[sign_of(ci)]
-            panels.append(
-                _panel(
-                    key,
-                    rd=f"{radii} against {x[ref]:g}",
-                    success_uniform=float(est[ref]),
-                    success_mixed=float(est[j]),
-                    difference=diff,
-                    difference_ci95=ci,
-                    verdict=verdict,
-                )
-            )
+    panels = _against_reference(
+        _curves(pts, "mixed_team"),
+        is_reference=lambda x: not isinstance(x, str),  # one rd for every pursuer
+        names=("rd", "success_uniform", "success_mixed"),
+        label=lambda x, ref: f"{x} against {ref:g}",
+        better=1,  # the claim: the mixed team raises success
+    )
     if panels:
         out["mixed_team_better"] = summarize_claim(
             "mixed_team_better", panels, text=CHANNEL_CLAIMS["mixed_team_better"]
