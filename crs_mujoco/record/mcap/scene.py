@@ -236,9 +236,11 @@ def _agent_looks(cfg: EnvConfig) -> dict[str, tuple[tuple[float, ...], float]]:
 
     model = env_spec(cfg).compile()
     out = {}
-    for name in agent_names(cfg):
+    for j, name in enumerate(agent_names(cfg)):
         geom = model.geom(f"{name}/sphere")
-        diameter = max(2 * float(geom.size[0]), MIN_SPHERE_CELLS)
+        # the physical bodies' own radii (one per agent, or one for all); else the MJCF's
+        radius = cfg.agent_radii[j] if cfg.physical else float(geom.size[0])
+        diameter = max(2 * radius, MIN_SPHERE_CELLS)
         out[name] = (tuple(float(c) for c in geom.rgba), diameter)
     return out
 
