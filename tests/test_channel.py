@@ -389,3 +389,23 @@ def test_episode_records_count_the_link_steps_of_each_regime():
         return np.mean([r["mean_age"] for r in records if r["mean_age"] is not None])
 
     assert 0 < mean_age(lost) < 3 and mean_age(kept) > mean_age(lost)
+
+
+def test_a_snapshot_restores_the_kept_reports_and_the_episode_goes_on_exactly():
+    """A checkpoint holds the channel's memory: an env restored from a snapshot taken
+    mid-episode (links stale at that moment) continues exactly as the uninterrupted one."""
+    import pickle
+
+    moves = _moves(3, 90, seed=7)
+    whole = BatchedPursuit(CHANNEL, 3)
+    whole.reset(seed=[5, 6, 7])
+    before = _run(whole, moves[:40])
+    assert any((step[0] == STALE).any() for step in before)
+    snap = pickle.loads(pickle.dumps(whole.snapshot()))
+    assert snap["state"].report_arrival is not None
+    after = _run(whole, moves[40:])
+    resumed = BatchedPursuit(CHANNEL, 3)
+    resumed.restore(snap)
+    for a, b in zip(after, _run(resumed, moves[40:])):
+        for x, y in zip(a, b):
+            np.testing.assert_array_equal(x, y)
