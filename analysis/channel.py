@@ -143,140 +143,146 @@ def _team(team: tuple[int, int]) -> str:
     return f"{team[0]}P/{team[1]}E"
 
 
+def _values(points, metric: str) -> tuple[np.ndarray, np.ndarray]:
+    """(y, err) of points for errorbar / bar: the metric and its interval's distances."""
+    y = np.array([q.success if metric == "success" else q.steps for q in points])
+    return y, np.abs(np.array([q.ci(metric) for q in points]).T - y)
+
+
+def _axes(ax, metric: str, title: str | None = None) -> None:
+    ax.set_ylabel("success rate" if metric == "success" else "mean steps")
+    if metric == "success":
+        ax.set_ylim(0, 1.05)
+    if title:
+        ax.set_title(title)
+
+
+def _bars(ax, groups: list, series: list, find, label, metric: str) -> None:
+    """Grouped bars: per group (an x tick) one bar per series, `find(group, series)` the
+    point or None, `label(series)` the legend's text."""
+    width = 0.8 / len(series)
+    for m, one in enumerate(series):
+        here = [find(group, one) for group in groups]
+        pos = [i - 0.4 + width * (m + 0.5) for i, q in enumerate(here) if q]
+        here = [q for q in here if q]
+        if here:
+            y, err = _values(here, metric)
+            ax.bar(pos, y, width, yerr=err, capsize=2, label=label(one))
+
+
+def _figure(rows: int, height: float):
+    from analysis.figures import _plt
+
+    return _plt().subplots(rows, 2, figsize=(10, height * rows), squeeze=False)
+
+
+def _finish(fig, axes, title: str, items, out, stem: str, ncol: int, bottom: float) -> list:
+    from analysis.figures import _legend_below, _save, protocol
+
+    _legend_below(fig, axes[0, 0], ncol=ncol)
+    fig.suptitle(
+        f"{title} ({items[0].setting}, {protocol(items)})\nerror bars: 95% bootstrap intervals",
+        fontsize=10,
+    )
+    fig.tight_layout(rect=(0, bottom, 1, 1))
+    return _save(fig, out, stem)
+
+
+METRICS = ("success", "steps")
+
+
+def _loss_figure(loss, out, setting: str) -> list:
+    scenarios = sorted({p.scenario for p in loss})
+    fig, axes = _figure(len(scenarios), 3.6)
+    for row, scenario in enumerate(scenarios):
+        for col, metric in enumerate(METRICS):
+            ax = axes[row, col]
+            for t, team in enumerate(sorted({p.team for p in loss})):
+                for exp, style in (("loss", "-"), ("loss_stale", "--")):
+                    here = sorted(
+                        (
+                            q
+                            for q in loss
+                            if (q.experiment, q.scenario, q.team) == (exp, scenario, team)
+                        ),
+                        key=lambda q: q.x,
+                    )
+                    if not here:
+                        continue
+                    y, err = _values(here, metric)
+                    kept = "kept 3 steps" if exp == "loss_stale" else "nothing kept"
+                    ax.errorbar(
+                        [q.x for q in here],
+                        y,
+                        yerr=err,
+                        color=f"C{t}",
+                        ls=style,
+                        marker="o",
+                        ms=3,
+                        capsize=2,
+                        label=f"{_team(team)}, {kept}",
+                    )
+            ax.set_xlabel("packet loss (delayed band)")
+            _axes(ax, metric, f"scenario {scenario}")
+    title = "packet loss at tau = 5, with and without stale reports"
+    return _finish(fig, axes, title, loss, out, f"loss_{setting}", 3, 0.08)
+
+
+def _jitter_figure(jitter, out, setting: str) -> list:
+    scenarios = sorted({p.scenario for p in jitter})
+    teams = sorted({p.team for p in jitter})
+    fig, axes = _figure(len(scenarios), 3.6)
+    for row, scenario in enumerate(scenarios):
+        for col, metric in enumerate(METRICS):
+            ax = axes[row, col]
+
+            def find(team, model, scenario=scenario):
+                key = (scenario, team, model)
+                return next((q for q in jitter if (q.scenario, q.team, q.x) == key), None)
+
+            _bars(ax, teams, list(JITTER_ORDER), find, str, metric)
+            ax.set_xticks(range(len(teams)), [_team(t) for t in teams])
+            _axes(ax, metric, f"scenario {scenario}")
+    title = "delay models of mean 5: fixed 5, uniform 1..9, geometric from 1"
+    return _finish(fig, axes, title, jitter, out, f"jitter_{setting}", 3, 0.08)
+
+
+def _mixed_figure(mixed, out, setting: str) -> list:
+    panels = sorted({(p.scenario, p.team) for p in mixed})
+    radii = sorted({p.x for p in mixed}, key=lambda x: (isinstance(x, str), str(x)))
+    fig, axes = _figure(1, 3.8)
+
+    def find(panel, x):
+        return next((q for q in mixed if (q.scenario, q.team, q.x) == (*panel, x)), None)
+
+    def label(x) -> str:
+        return f"rd = {x}" if isinstance(x, str) else f"rd = {x:g} each"
+
+    for col, metric in enumerate(METRICS):
+        ax = axes[0, col]
+        _bars(ax, panels, radii, find, label, metric)
+        ax.set_xticks(range(len(panels)), [f"sc. {s}, {_team(t)}" for s, t in panels])
+        _axes(ax, metric)
+    title = "a mixed team against a uniform one of the same mean radii"
+    return _finish(fig, axes, title, mixed, out, f"mixed_team_{setting}", 2, 0.1)
+
+
 def channel_figures(pts, out) -> list:
     """Per setting: `loss_<setting>` (success and mean steps against packet loss, a line
     per team, solid without kept reports, dashed with them; a row per scenario),
     `jitter_<setting>` (bars per team and delay model) and `mixed_team_<setting>` (bars
     per scenario and team, uniform and mixed radii). Error bars: the 95% bootstrap
     intervals. Returns the files written."""
-    from analysis.figures import _legend_below, _plt, _save, protocol
-
-    plt = _plt()
     written = []
     for setting in sorted({p.setting for p in pts}):
         mine = [p for p in pts if p.setting == setting]
         loss = [p for p in mine if p.experiment in ("loss", "loss_stale")]
         if loss:
-            scenarios = sorted({p.scenario for p in loss})
-            fig, axes = plt.subplots(
-                len(scenarios), 2, figsize=(10, 3.6 * len(scenarios)), squeeze=False
-            )
-            for row, scenario in enumerate(scenarios):
-                for col, metric in enumerate(("success", "steps")):
-                    ax = axes[row, col]
-                    for t, team in enumerate(sorted({p.team for p in loss})):
-                        for exp, style in (("loss", "-"), ("loss_stale", "--")):
-                            here = sorted(
-                                (
-                                    q
-                                    for q in loss
-                                    if (q.experiment, q.scenario, q.team) == (exp, scenario, team)
-                                ),
-                                key=lambda q: q.x,
-                            )
-                            if not here:
-                                continue
-                            y = np.array(
-                                [q.success if metric == "success" else q.steps for q in here]
-                            )
-                            err = np.abs(np.array([q.ci(metric) for q in here]).T - y)
-                            kept = "kept 3 steps" if exp == "loss_stale" else "nothing kept"
-                            ax.errorbar(
-                                [q.x for q in here],
-                                y,
-                                yerr=err,
-                                color=f"C{t}",
-                                ls=style,
-                                marker="o",
-                                ms=3,
-                                capsize=2,
-                                label=f"{_team(team)}, {kept}",
-                            )
-                    ax.set_xlabel("packet loss (delayed band)")
-                    ax.set_ylabel("success rate" if metric == "success" else "mean steps")
-                    if metric == "success":
-                        ax.set_ylim(0, 1.05)
-                    ax.set_title(f"scenario {scenario}")
-            _legend_below(fig, axes[0, 0], ncol=3)
-            fig.suptitle(
-                f"packet loss at tau = 5, with and without stale reports ({setting}, "
-                f"{protocol(loss)})\nerror bars: 95% bootstrap intervals",
-                fontsize=10,
-            )
-            fig.tight_layout(rect=(0, 0.08, 1, 1))
-            written += _save(fig, out, f"loss_{setting}")
+            written += _loss_figure(loss, out, setting)
         jitter = [p for p in mine if p.experiment == "jitter"]
         if jitter:
-            scenarios = sorted({p.scenario for p in jitter})
-            teams = sorted({p.team for p in jitter})
-            fig, axes = plt.subplots(
-                len(scenarios), 2, figsize=(10, 3.6 * len(scenarios)), squeeze=False
-            )
-            width = 0.8 / len(JITTER_ORDER)
-            for row, scenario in enumerate(scenarios):
-                for col, metric in enumerate(("success", "steps")):
-                    ax = axes[row, col]
-                    for m, model in enumerate(JITTER_ORDER):
-                        here = [
-                            next(
-                                (
-                                    q
-                                    for q in jitter
-                                    if (q.scenario, q.team, q.x) == (scenario, team, model)
-                                ),
-                                None,
-                            )
-                            for team in teams
-                        ]
-                        pos = [i - 0.4 + width * (m + 0.5) for i, q in enumerate(here) if q]
-                        here = [q for q in here if q]
-                        if not here:
-                            continue
-                        y = np.array([q.success if metric == "success" else q.steps for q in here])
-                        err = np.abs(np.array([q.ci(metric) for q in here]).T - y)
-                        ax.bar(pos, y, width, yerr=err, capsize=2, label=model)
-                    ax.set_xticks(range(len(teams)), [_team(t) for t in teams])
-                    ax.set_ylabel("success rate" if metric == "success" else "mean steps")
-                    if metric == "success":
-                        ax.set_ylim(0, 1.05)
-                    ax.set_title(f"scenario {scenario}")
-            _legend_below(fig, axes[0, 0], ncol=3)
-            fig.suptitle(
-                f"delay models of mean 5: fixed 5, uniform 1..9, geometric from 1 ({setting}, "
-                f"{protocol(jitter)})\nerror bars: 95% bootstrap intervals",
-                fontsize=10,
-            )
-            fig.tight_layout(rect=(0, 0.08, 1, 1))
-            written += _save(fig, out, f"jitter_{setting}")
+            written += _jitter_figure(jitter, out, setting)
         mixed = [p for p in mine if p.experiment == "mixed_team"]
         if mixed:
-            panels = sorted({(p.scenario, p.team) for p in mixed})
-            radii = sorted({p.x for p in mixed}, key=lambda x: (isinstance(x, str), str(x)))
-            fig, axes = plt.subplots(1, 2, figsize=(10, 3.8), squeeze=False)
-            width = 0.8 / len(radii)
-            for col, metric in enumerate(("success", "steps")):
-                ax = axes[0, col]
-                for m, x in enumerate(radii):
-                    here = [
-                        next((q for q in mixed if (q.scenario, q.team, q.x) == (*k, x)), None)
-                        for k in panels
-                    ]
-                    pos = [i - 0.4 + width * (m + 0.5) for i, q in enumerate(here) if q]
-                    here = [q for q in here if q]
-                    y = np.array([q.success if metric == "success" else q.steps for q in here])
-                    err = np.abs(np.array([q.ci(metric) for q in here]).T - y)
-                    label = f"rd = {x}" if isinstance(x, str) else f"rd = {x:g} each"
-                    ax.bar(pos, y, width, yerr=err, capsize=2, label=label)
-                ax.set_xticks(range(len(panels)), [f"sc. {s}, {_team(t)}" for s, t in panels])
-                ax.set_ylabel("success rate" if metric == "success" else "mean steps")
-                if metric == "success":
-                    ax.set_ylim(0, 1.05)
-            _legend_below(fig, axes[0, 0], ncol=2)
-            fig.suptitle(
-                f"a mixed team against a uniform one of the same mean radii ({setting}, "
-                f"{protocol(mixed)})\nerror bars: 95% bootstrap intervals",
-                fontsize=10,
-            )
-            fig.tight_layout(rect=(0, 0.1, 1, 1))
-            written += _save(fig, out, f"mixed_team_{setting}")
+            written += _mixed_figure(mixed, out, setting)
     return written
