@@ -294,13 +294,13 @@ def test_band_offsets_keep_their_order(lo, hi):
 
 @pytest.mark.parametrize("cfg", CONFIGS, ids=lambda c: f"{c.arena_size}-s{c.scenario}")
 def test_the_sampler_finds_the_kth_band_offset_without_listing_the_band(cfg):
-    sampler = StartSampler(cfg)
+    band = StartSampler(cfg).bands[0]
     listed = band_offsets(*cfg.start_band)
-    assert sampler.K == len(listed)
-    assert np.array_equal(sampler.offset(np.arange(sampler.K)), listed)
+    assert band.K == len(listed)
+    assert np.array_equal(band.offset(np.arange(band.K)), listed)
     L, W = cfg.arena_size
     near = (np.abs(listed[:, 0]) <= L - 2) & (np.abs(listed[:, 1]) <= W - 2)
-    assert np.array_equal(sampler.reachable, listed[near])
+    assert np.array_equal(band.reachable, listed[near])
 
 
 def test_the_sampler_draws_what_the_listing_sampler_drew():
@@ -327,7 +327,7 @@ def test_the_sampler_draws_what_it_drew_on_the_paper_configs():
 def test_radii_far_beyond_the_arena_cost_nothing_of_the_radii():
     """rc = 3000 (2.8e7 band offsets): the sampler lists only what can land inside."""
     cfg = EnvConfig(arena_size=(20, 20), n_pursuers=2, n_evaders=1, rc=3000.0, rd=6000.0)
-    sampler = StartSampler(cfg)
-    assert sampler.K > 2.8e7 and len(sampler.reachable) <= 37 * 37
+    band = StartSampler(cfg).bands[0]
+    assert band.K > 2.8e7 and len(band.reachable) <= 37 * 37
     for pursuers, evaders in draws(cfg, 50, seed=1):
         check_positions(cfg, pursuers, evaders)

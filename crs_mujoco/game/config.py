@@ -11,6 +11,7 @@ import dataclasses
 import functools
 import math
 import numbers
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -49,6 +50,19 @@ def _is_int(value: Any) -> bool:
 
 def _is_real(value: Any) -> bool:
     return isinstance(value, numbers.Real) and not isinstance(value, bool)
+
+
+def _each(value: float | tuple[float, ...], n: int) -> tuple[float, ...]:
+    """A per-member field (rc, rd, body_radius) as one value per member: a tuple as it
+    is, one number n times."""
+    return value if isinstance(value, tuple) else (float(value),) * n
+
+
+def _collapsed(values: Sequence) -> float | tuple[float, ...]:
+    """A list of per-member values as a tuple of floats, or the one value all share (so
+    that a list of equal values names the same configuration as that value)."""
+    values = tuple(float(v) for v in values)
+    return values[0] if len(set(values)) == 1 else values
 
 
 def _fail(name: str, value: Any, allowed: str) -> None:
@@ -233,8 +247,7 @@ class EnvConfig:
             n = self.n_pursuers
             if len(value) != n or not all(_is_real(v) and math.isfinite(v) for v in value):
                 _fail(name, value, f"expected a finite number, or a list of {n} (one per pursuer)")
-            values = tuple(float(v) for v in value)
-            object.__setattr__(self, name, values[0] if len(set(values)) == 1 else values)
+            object.__setattr__(self, name, _collapsed(value))
         elif not _is_real(value) or not math.isfinite(value):
             _fail(name, value, "expected a finite number, or a list of one per pursuer")
 
@@ -302,8 +315,7 @@ class EnvConfig:
                         value,
                         f"expected a finite number > 0, or a list of {n} (one per {who})",
                     )
-                values = tuple(float(v) for v in value)
-                object.__setattr__(self, name, values[0] if len(set(values)) == 1 else values)
+                object.__setattr__(self, name, _collapsed(value))
                 continue
             if not _is_real(value) or not math.isfinite(value) or value <= 0:
                 _fail(name, value, "expected a finite number > 0")
@@ -374,9 +386,7 @@ class EnvConfig:
     @property
     def agent_radii(self) -> tuple[float, ...]:
         """Physical mode: each agent's body radius, pursuers first."""
-        if isinstance(self.body_radius, tuple):
-            return self.body_radius
-        return (float(self.body_radius),) * self.n_agents
+        return _each(self.body_radius, self.n_agents)
 
     @property
     def heterogeneous(self) -> bool:
@@ -386,16 +396,12 @@ class EnvConfig:
     @property
     def pursuer_rc(self) -> tuple[float, ...]:
         """Each pursuer's rc."""
-        if isinstance(self.rc, tuple):
-            return self.rc
-        return (float(self.rc),) * self.n_pursuers
+        return _each(self.rc, self.n_pursuers)
 
     @property
     def pursuer_rd(self) -> tuple[float, ...]:
         """Each pursuer's rd."""
-        if isinstance(self.rd, tuple):
-            return self.rd
-        return (float(self.rd),) * self.n_pursuers
+        return _each(self.rd, self.n_pursuers)
 
     @property
     def start_bands(self) -> tuple[tuple[float, float], ...]:

@@ -39,7 +39,7 @@ from crs_mujoco.game.arrays import all_last, any_last, count_last, rows
 from crs_mujoco.game.config import EnvConfig
 from crs_mujoco.game.moves import EVADER_MOVES, HOVER, PURSUER_MOVES
 from crs_mujoco.game.observations import evader_observation, pursuer_observation
-from crs_mujoco.game.params import Params, as_params
+from crs_mujoco.game.params import Params, as_params, by_mode
 from crs_mujoco.game.sensor import MISSING, Perception, ring_index
 
 RUNNING, CAPTURED_ALL, EVADERS_GONE, PURSUERS_GONE, TRUNCATED = range(5)
@@ -311,14 +311,7 @@ def _masks(
             return masks.action_mask(aim, masks.table_of(role), mode)
         return masks.action_mask_cached(aim, role, mode, reach)
 
-    if isinstance(modes, str):
-        return one(modes)
-    modes_arr = np.asarray(modes)
-    out = None
-    for mode in sorted(set(modes)):
-        m = one(mode)
-        out = m if out is None else np.where((modes_arr == mode)[:, None, None], m, out)
-    return out
+    return by_mode(modes, one)
 
 
 def observe(

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -142,6 +142,21 @@ class Params:
 # numpy reduces a (B, K) array row by row: with K a handful of agents that costs tens of
 # microseconds at B = 1024 and more than an elementwise operation at B = 1, so the
 # exact (boolean, integer) reductions over agents are K - 1 elementwise operations.
+
+
+def by_mode(modes: str | tuple[str, ...], compute: Callable[[str], np.ndarray]) -> np.ndarray:
+    """`compute(mode)` for a per-env string field (`Params.pursuer_mask`, `tau_dist`):
+    one call when every env has the mode `modes` (a str), else one per mode present,
+    env b's rows taken from `compute(modes[b])` (arrays (B, ...))."""
+    if isinstance(modes, str):
+        return compute(modes)
+    modes_arr = np.asarray(modes)
+    out = None
+    for mode in sorted(set(modes)):
+        value = compute(mode)
+        where = (modes_arr == mode).reshape((-1,) + (1,) * (np.ndim(value) - 1))
+        out = value if out is None else np.where(where, value, out)
+    return out
 
 
 PER_ENV_FIELDS = tuple(f.name for f in dataclasses.fields(Params) if "dtype" in f.metadata)

@@ -33,7 +33,7 @@ from typing import NamedTuple, Protocol
 import numpy as np
 
 from crs_mujoco.game.arrays import rows
-from crs_mujoco.game.params import Params
+from crs_mujoco.game.params import Params, by_mode
 
 FRESH = 0
 DELAYED = 1
@@ -193,20 +193,6 @@ class PaperSensor:
         )
 
 
-def _per_mode(modes: str | tuple[str, ...], compute: dict) -> np.ndarray:
-    """compute[mode]() for a batch whose envs all have mode `modes` (a str), or picked env
-    by env (`modes[b]`) from each mode's array (B, ...)."""
-    if isinstance(modes, str):
-        return compute[modes]()
-    modes_arr = np.asarray(modes)
-    out = None
-    for mode in sorted(set(modes)):
-        value = compute[mode]()
-        where = (modes_arr == mode).reshape((-1,) + (1,) * (np.ndim(value) - 1))
-        out = value if out is None else np.where(where, value, out)
-    return out
-
-
 def draw_delay(params: Params, u: np.ndarray) -> np.ndarray:
     """(B, NP, NE) int64 delays from uniforms `u` (B, NP, NE) in [0, 1), by inversion of
     each env's `tau_dist`: 'fixed' tau; 'uniform' tau_min + floor(u (tau - tau_min + 1));
@@ -230,7 +216,8 @@ def draw_delay(params: Params, u: np.ndarray) -> np.ndarray:
         cap = Params.col(params.max_delay, 3)
         return np.minimum(low + np.minimum(g, cap).astype(np.int64), cap)
 
-    return _per_mode(params.tau_dist, {"fixed": fixed, "uniform": uniform, "geometric": geometric})
+    draws = {"fixed": fixed, "uniform": uniform, "geometric": geometric}
+    return by_mode(params.tau_dist, lambda mode: draws[mode]())
 
 
 class ChannelSensor:

@@ -107,15 +107,6 @@ class StartSampler:
         bands = {band: _Band(*band, L, W) for band in set(config.start_bands)}
         self.bands = [bands[band] for band in config.start_bands]
         """Each pursuer's start band (one object per distinct band)."""
-        first = self.bands[0]
-        self.K, self.reachable = first.K, first.reachable
-        """The first pursuer's band: its number of offsets and (R, 2) the offsets that
-        can land inside (every pursuer's, without heterogeneous radii)."""
-
-    def offset(self, k: np.ndarray) -> np.ndarray:
-        """The k-th offsets of the first pursuer's band (`band_offsets(*start_band)[k]`).
-        Returns (..., 2)."""
-        return self.bands[0].offset(k)
 
     def sample(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
         """One env: returns (pursuer_pos (NP, 2), evader_pos (NE, 2)) int64 cells."""
