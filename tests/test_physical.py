@@ -178,7 +178,7 @@ def test_no_collision_sphere_sinks_into_a_wall_or_another_body_over_long_random_
     arenas = PhysicalArenas(config, 3)
     starts = rng.uniform(5, 95, (3, 5, 2))
     arenas.set_positions(starts)
-    sphere = arenas.radius - arenas.margin
+    sphere = arenas.radii.max() - arenas.margin  # every body of this config: 0.4 m
     # the margin is the longest travel in one substep (2 m a step)
     assert arenas.margin == pytest.approx(2.0 / config.physics_substeps)
     assert sphere == pytest.approx(config.body_radius - arenas.margin)

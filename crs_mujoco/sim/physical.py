@@ -138,7 +138,6 @@ class PhysicalArenas:
         # by as much, so that bodies still meet walls and each other at their radius
         self.margin = MAX_MOVE / self.substeps  # below body_radius (EnvConfig checks)
         agent_geoms = self._agent_of_geom >= 0
-        self.radius = config.body_radius
         self.radii = np.broadcast_to(np.asarray(config.agent_radii), (num_envs, n)).copy()
         """(B, N) each agent's body radius, metres."""
         sphere = (self.radii - self.margin).reshape(-1)
