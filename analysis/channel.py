@@ -23,16 +23,13 @@ from __future__ import annotations
 import numpy as np
 
 from analysis.verdicts import (
-    CONTRADICTED,
-    INCONCLUSIVE,
-    SUPPORTED,
     _at,
     _curves,
     _panel,
     interval,
     monotone_decrease,
-    sign_of,
     summarize_claim,
+    verdict_of,
 )
 
 CHANNEL_CLAIMS = {
@@ -70,7 +67,6 @@ def _against_reference(curves: dict, is_reference, names, label, better: int) ->
             if j == ref:
                 continue
             ci = interval(reps[:, j] - reps[:, ref])
-            side = sign_of(ci) * better
             panels.append(
                 _panel(
                     key,
@@ -81,7 +77,7 @@ def _against_reference(curves: dict, is_reference, names, label, better: int) ->
                     },
                     difference=float(est[j] - est[ref]),
                     difference_ci95=ci,
-                    verdict={1: SUPPORTED, -1: CONTRADICTED, 0: INCONCLUSIVE}[side],
+                    verdict=verdict_of(ci, better),
                 )
             )
     return panels
@@ -102,7 +98,7 @@ def channel_verdicts(pts) -> dict:
         if not common:
             continue
         diff, ci = _difference(_at(kept[key], common), _at(plain[key], common))
-        verdict = {1: SUPPORTED, -1: CONTRADICTED, 0: INCONCLUSIVE}[sign_of(ci)]
+        verdict = verdict_of(ci, 1)
         panels.append(
             _panel(key, packet_loss=common, difference=diff, difference_ci95=ci, verdict=verdict)
         )

@@ -119,6 +119,12 @@ def sign_of(ci: Sequence[float]) -> int:
     return 0
 
 
+def verdict_of(ci: Sequence[float], side: int) -> str:
+    """SUPPORTED where the interval lies on the claim's `side` of 0 (+1 above, -1
+    below), CONTRADICTED where it lies on the other, INCONCLUSIVE where it holds 0."""
+    return {side: SUPPORTED, -side: CONTRADICTED, 0: INCONCLUSIVE}[sign_of(ci)]
+
+
 # -- the four claims on one panel -----------------------------------------------------
 def monotone_decrease(x: Sequence[float], est: np.ndarray, reps: np.ndarray) -> dict:
     """Claim 1 on one curve: est (n,), reps (B, n)."""
@@ -126,7 +132,7 @@ def monotone_decrease(x: Sequence[float], est: np.ndarray, reps: np.ndarray) -> 
     rho = float(np.nan_to_num(spearman(x, np.asarray(est)[None])[0]))
     rho_reps = np.nan_to_num(spearman(x, reps))
     ci = interval(rho_reps)
-    verdict = {-1: SUPPORTED, 1: CONTRADICTED, 0: INCONCLUSIVE}[sign_of(ci)]
+    verdict = verdict_of(ci, -1)
     return {"rho": rho, "rho_ci95": ci, "verdict": verdict}
 
 
@@ -145,7 +151,7 @@ def softening(x: Sequence[float], small: tuple, large: tuple) -> dict:
     d = float(slope(x, np.asarray(large[0])[None])[0] - slope(x, np.asarray(small[0])[None])[0])
     d_reps = slope(x, large[1]) - slope(x, small[1])
     ci = interval(d_reps)
-    verdict = {1: SUPPORTED, -1: CONTRADICTED, 0: INCONCLUSIVE}[sign_of(ci)]
+    verdict = verdict_of(ci, 1)
     return {
         "slope_small": float(slope(x, np.asarray(small[0])[None])[0]),
         "slope_large": float(slope(x, np.asarray(large[0])[None])[0]),
@@ -313,7 +319,7 @@ def pooled_rho(curves: dict, seed_curves: dict | None = None) -> list[dict]:
             reps = np.nan_to_num(np.stack([spearman(x, curves[k][2]) for k in keys])).mean(0)
             est = float(np.nan_to_num([spearman(x, curves[k][1][None])[0] for k in keys]).mean())
         ci = interval(reps)
-        verdict = {-1: SUPPORTED, 1: CONTRADICTED, 0: INCONCLUSIVE}[sign_of(ci)]
+        verdict = verdict_of(ci, -1)
         if np.isnan(est):
             verdict = INCONCLUSIVE
         entry = {
@@ -341,11 +347,7 @@ def _seed_means(x, per_seed_panels: list[dict], verdict: str) -> dict:
             for s in seeds
         ]
     ci = t_interval(means)
-    seeds_verdict = (
-        INCONCLUSIVE
-        if ci is None
-        else {-1: SUPPORTED, 1: CONTRADICTED, 0: INCONCLUSIVE}[sign_of(ci)]
-    )
+    seeds_verdict = INCONCLUSIVE if ci is None else verdict_of(ci, -1)
     return {
         "seed_means": {"seeds": seeds, "rho": means, "rho_ci95": ci, "verdict": seeds_verdict},
         "intervals_agree": seeds_verdict == verdict,
