@@ -304,6 +304,10 @@ def summarize_claim(
     }
 
 
+def _at_least_three(curves: dict) -> dict:
+    return {k: v for k, v in curves.items() if len(v[0]) >= 3}
+
+
 def pooled_rho(curves: dict, seed_curves: dict | None = None) -> list[dict]:
     """Rule 1 on the mean of the panels' rho, one 'panel' per setting (all its teams and
     scenarios); a constant panel counts as rho = 0. With `seed_curves` (`_seed_curves`),
@@ -356,7 +360,9 @@ def _seed_means(x, per_seed_panels: list[dict], verdict: str) -> dict:
 
 def all_verdicts(pts) -> dict:
     out: dict[str, dict] = {}
-    delay = _curves(pts, "delay")
+    # a panel of fewer than 3 tau values (cells another grid shares, while a grid still
+    # runs) has no trend to judge, as a radius panel of fewer than 3 radii
+    delay = _at_least_three(_curves(pts, "delay"))
     if delay:
         panels = [_panel(k, **monotone_decrease(*v)) for k, v in delay.items()]
         out["delay_monotone"] = summarize_claim("delay_monotone", panels)
@@ -387,7 +393,7 @@ def all_verdicts(pts) -> dict:
             )
         if soft:
             out["pursuers_soften_delay"] = summarize_claim("pursuers_soften_delay", soft)
-        steps = _curves(pts, "delay", "neg_steps")
+        steps = _at_least_three(_curves(pts, "delay", "neg_steps"))
         panels = [_panel(k, **monotone_decrease(*v)) for k, v in steps.items()]
         out["delay_steps_rise"] = summarize_claim("delay_steps_rise", panels)
         out["delay_steps_rise_pooled"] = summarize_claim(
@@ -480,7 +486,14 @@ def markdown(claims: dict, meta: dict) -> str:
         lines += ["", f"## {c['claim']}", ""]
         panels = c["panels"]
         if not panels:
-            lines.append("No panel: the rows hold none of this claim's experiment.")
+            lines.append(
+                "No panel: the rows hold none of this claim's experiment"
+                + (
+                    ", or its panels do not share their x values yet (a grid still running)."
+                    if name.endswith("_pooled")
+                    else "."
+                )
+            )
             continue
         stat_keys = [k for k in panels[0] if k not in ("setting", "scenario", "team", "verdict")]
         lines.append("| setting | scenario | team | " + " | ".join(stat_keys) + " | verdict |")

@@ -450,6 +450,28 @@ def test_a_grid_still_running_is_analysed_on_the_cells_it_has(tmp_path):
     assert panel["slope_large"] == pytest.approx(-0.1, abs=1e-9)
 
 
+def test_a_delay_panel_of_fewer_than_three_taus_is_not_judged_and_pooling_says_why(tmp_path):
+    """A team holding only cells another grid shares (tau = 5, say) is no curve: it gets
+    no verdict rather than rho = 0 and 'inconclusive'. Panels of different taus do not
+    pool, and verdicts.md says that a grid still running is why."""
+    rows = curve_rows("delay", "tau", TAUS, np.linspace(0.9, 0.3, 10), team=(1, 1), seeds=2)
+    rows += curve_rows("delay", "tau", [4, 5], [0.8, 0.7], team=(2, 2), seeds=2)
+    claims = verdicts.all_verdicts(boot(rows, 200))
+    for name in ("delay_monotone", "delay_steps_rise"):
+        assert [p["team"] for p in claims[name]["panels"]] == ["1P/1E"]
+    rows += curve_rows("delay", "tau", TAUS[:3], [0.9, 0.8, 0.7], team=(3, 1), seeds=2)
+    src = tmp_path / "rows.jsonl.gz"
+    aggregate.write_rows(src, rows)
+    result = aggregate.analyze([src], tmp_path / "out", replicates=200, figures=False)
+    assert sorted(p["team"] for p in result["claims"]["delay_monotone"]["panels"]) == [
+        "1P/1E",
+        "3P/1E",
+    ]
+    assert result["claims"]["delay_monotone_pooled"]["panels"] == []
+    text = (tmp_path / "out" / "verdicts.md").read_text()
+    assert "do not share their x values yet (a grid still running)" in text
+
+
 def test_a_damaged_row_file_is_a_clear_error(tmp_path):
     bad = tmp_path / "rows.jsonl.gz"
     bad.write_text("not gzip")
