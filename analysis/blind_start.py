@@ -102,9 +102,12 @@ def measure(
     num_envs: int = 100,
     seed: int = 0,
     progress: bool = True,
+    overrides: Sequence[str] = (),
 ) -> list[dict]:
     """The rows of every cell of the presets' grids in `setting` (`measure_cell`), sorted
-    by experiment, scenario, team and x. `episodes`: default each cell's test episodes."""
+    by experiment, scenario, team and x. `episodes`: default each cell's test episodes;
+    `overrides`: `[section.]field=value` items for every cell (e.g.
+    `env.known_start=true`: the same cells with the start positions known)."""
     from tqdm.auto import tqdm
 
     for name, side in ((pursuer, "pursuer"), (evader, "evader")):
@@ -112,7 +115,11 @@ def measure(
             raise ValueError(f"unknown {side} policy {name!r}: expected one of {FIXED_POLICIES}")
     if episodes is not None and episodes < 1:
         raise ValueError(f"--episodes={episodes} is invalid: expected >= 1")
-    cells = [c for c in expand(presets, setting) if any(EXPERIMENTS[e]["x"] for e in c.axes)]
+    cells = [
+        c
+        for c in expand(presets, setting, overrides=overrides)
+        if any(EXPERIMENTS[e]["x"] for e in c.axes)
+    ]
     rows = []
     for cell in tqdm(cells, desc="cells", unit="cell", disable=not progress):
         n = episodes or cell.run.test_episodes
@@ -135,7 +142,9 @@ def markdown(rows: list[dict], meta: dict) -> str:
         "# The blind start",
         "",
         f"{meta['pursuer']} pursuers against {meta['evader']} evaders, setting "
-        f"`{meta['setting']}`, {meta['episodes']} episodes a cell (seed {meta['seed']}); "
+        f"`{meta['setting']}`"
+        + (f" with {', '.join(meta['overrides'])}" if meta.get("overrides") else "")
+        + f", {meta['episodes']} episodes a cell (seed {meta['seed']}); "
         "rules in `analysis/blind_start.py`. never seen: the share of episodes in which "
         "no pursuer perceived an evader at any step.",
     ]
@@ -177,6 +186,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--episodes", type=int, help="episodes a cell (default: its test episodes)")
     ap.add_argument("--num-envs", type=int, default=100)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="FIELD=VALUE",
+        help="override a field of every cell, e.g. env.known_start=true (repeatable)",
+    )
     ap.add_argument("--out", type=Path, default=Path("analysis/results/blind-start"))
     ap.add_argument("--quiet", action="store_true")
     args = ap.parse_args(argv)
@@ -195,6 +211,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             args.num_envs,
             args.seed,
             progress=not args.quiet,
+            overrides=args.set,
         )
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
@@ -207,6 +224,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "episodes": args.episodes or "each cell's test episodes",
         "num_envs": args.num_envs,
         "seed": args.seed,
+        "overrides": list(args.set),
     }
     write(rows, meta, args.out)
     print(f"{len(rows)} cells -> {args.out}/table.md, table.csv")

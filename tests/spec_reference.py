@@ -63,6 +63,7 @@ class RefConfig:
     boundary: str
     observation: str
     scenario: int
+    known_start: bool = False
 
     @classmethod
     def from_env_config(cls, cfg) -> RefConfig:
@@ -82,6 +83,7 @@ class RefConfig:
             boundary=str(cfg.boundary),
             observation=str(cfg.observation),
             scenario=int(cfg.scenario),
+            known_start=bool(cfg.known_start),
         )
 
 
@@ -121,9 +123,9 @@ def sense(cfg: RefConfig, pursuer, evaders, evader_in_play, history, t):
         if d <= cfg.rc:
             regimes.append(FRESH)
             perceived.append(tuple(e))
-        elif d <= cfg.rd and t >= cfg.tau:
+        elif d <= cfg.rd and (t >= cfg.tau or cfg.known_start):
             regimes.append(DELAYED)
-            perceived.append(tuple(history[t - cfg.tau][k]))
+            perceived.append(tuple(history[max(t - cfg.tau, 0)][k]))
         else:
             regimes.append(MISSING)
             perceived.append(None)
@@ -282,7 +284,8 @@ class RefEnv:
             vec += [pos[0] / cfg.L, pos[1] / cfg.W]
         if cfg.observation == "paper+regime":
             for k in range(cfg.n_evaders):
-                age = {FRESH: 0, DELAYED: cfg.tau}.get(regimes[k], 0)  # the paper's channel
+                # the paper's channel; a known start's report is t steps old before t = tau
+                age = {FRESH: 0, DELAYED: min(cfg.tau, self.t)}.get(regimes[k], 0)
                 vec += [float(regimes[k] == FRESH), float(regimes[k] == DELAYED), 0.0, age / 10]
         return vec
 

@@ -41,6 +41,20 @@ def test_a_start_inside_rc_is_seen_and_a_long_blind_start_loses_the_evader(cells
     )
 
 
+def test_with_the_start_known_every_episode_is_seen_and_a_short_delay_costs_nothing():
+    """env.known_start: the blind window is gone (docs/rules.md, reading 5)."""
+    known = {
+        (c.run.env.scenario, c.run.env.tau): c
+        for c in expand(["delay_one_evader"], "walled-paper", overrides=["env.known_start=true"])
+        if c.run.env.n_pursuers == 2
+    }
+    assert known[(2, 10)].run.env.known_start is True
+    (row,) = blind_start.measure_cell(known[(2, 10)], "rule", "rule", 60, 30, 0)
+    assert row["never_seen"] == 0.0
+    (short,) = blind_start.measure_cell(known[(2, 3)], "rule", "rule", 60, 30, 0)
+    assert short["success_rate"] == 1.0
+
+
 def test_a_cell_of_two_experiments_gives_a_row_in_each(cells):
     """Fig. 9's tau = 5 cells are also Figs. 11-12's rd = 20 cells."""
     (shared,) = [

@@ -72,7 +72,13 @@ def test_the_channel_with_default_knobs_perceives_exactly_as_the_paper():
     rng = np.random.default_rng(1)
     for trial in range(40):
         tau = int(rng.integers(0, 6))
-        config = EnvConfig(arena_size=(30, 30), rc=float(rng.integers(1, 8)), rd=15.0, tau=tau)
+        config = EnvConfig(
+            arena_size=(30, 30),
+            rc=float(rng.integers(1, 8)),
+            rd=15.0,
+            tau=tau,
+            known_start=trial % 4 < 2,  # with and without the start known
+        )
         params = as_params(config)
         B, NP, NE, H = 16, 3, 2, params.history_len
         p = rng.integers(1, 29, (B, NP, 2))
@@ -92,6 +98,24 @@ def test_the_channel_with_default_knobs_perceives_exactly_as_the_paper():
 
 
 # -- thresholds ---------------------------------------------------------------------------
+def test_a_known_start_reports_the_start_until_a_drawn_delay_has_passed():
+    """A uniform delay of 1..3 drawn as 3 (u near 1): at t = 2 the report would predate
+    the start, so it is missing, or the start (time 0, age 2) with known_start; at t = 3
+    both report time 0 (age 3)."""
+    jitter = dataclasses.replace(BASE, tau_dist="uniform", tau_min=1)
+    known = dataclasses.replace(jitter, known_start=True)
+    delayed_cell = (16, 10)
+    assert one(look(jitter, delayed_cell, 2, (0.99, 0.5)))[0] == MISSING
+    assert one(look(known, delayed_cell, 2, (0.99, 0.5))) == (DELAYED, (100, 200), 2)
+    assert one(look(known, delayed_cell, 3, (0.99, 0.5))) == (DELAYED, (100, 200), 3)
+    assert one(look(jitter, delayed_cell, 3, (0.99, 0.5))) == (DELAYED, (100, 200), 3)
+    # a drawn delay of 1 (u = 0) has passed at t = 2 either way: the report of time 1
+    assert one(look(known, delayed_cell, 2, (0.0, 0.5))) == (DELAYED, (101, 201), 1)
+    # a lost report stays lost, start known or not
+    lossy = dataclasses.replace(known, packet_loss=0.5)
+    assert one(look(lossy, delayed_cell, 2, (0.99, 0.1)))[0] == MISSING
+
+
 def test_packet_loss_zero_never_loses_and_a_report_is_lost_below_the_probability():
     delayed_cell = (16, 10)  # 6 cells away: the delayed band
     at_zero = dataclasses.replace(BASE, packet_loss=0.0)
@@ -337,6 +361,7 @@ def test_episodes_with_the_channel_replay_exactly_from_their_mcap_log(tmp_path):
     ("kwargs", "match"),
     [
         ({"tau_dist": "poisson"}, "tau_dist"),
+        ({"known_start": "yes"}, "known_start"),
         ({"tau_dist": "uniform", "tau_min": 6}, "tau_min"),
         ({"tau_min": -1}, "tau_min"),
         ({"tau_max": 4}, "tau_max"),

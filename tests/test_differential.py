@@ -77,6 +77,7 @@ def make_config(index: int) -> EnvConfig:
             evader_mask=evader_mask,
             boundary=boundary,
             observation=observation,
+            known_start=index // 72 == 2,  # a third of the configurations
         )
         try:
             return EnvConfig(**kwargs)

@@ -154,6 +154,61 @@ def test_t_equal_tau_allows_delayed_t_below_tau_is_missing():
     assert below.distance[0, 0].tolist() == [math.inf, 10.0]
 
 
+@pytest.mark.parametrize("t", [0, 1, 4, 5, 6])
+def test_a_known_start_is_reported_before_t_equals_tau_and_nothing_else_changes(t):
+    """known_start: before t = tau the delayed band reports the start (time 0, age t);
+    from t = tau on it is the paper's sensor; the fresh band and beyond rd unchanged."""
+    own = np.array([0, 0])
+    tau = 5
+    current = np.array([(12, 16), (6, 8), (0, 21)])  # delayed band, fresh band, beyond rd
+    traj = [current + 100 * (s + 1) for s in range(t + 1)]  # every time distinct
+    traj[0] = np.array([(3, 4), (1, 1), (2, 2)])  # the start
+    traj[t] = current
+    args = (
+        own[None, None].astype(np.int64),
+        current[None].astype(np.int64),
+        np.ones((1, 3), bool),
+        ring(traj, t, tau)[None],
+        np.array([t]),
+        10.0,
+        20.0,
+        tau,
+    )
+    known = perceive(*args, known_start=True)
+    plain = perceive(*args)
+    assert known.regime[0, 0].tolist() == [DELAYED, FRESH, MISSING]
+    then = traj[max(t - tau, 0)][0].tolist()
+    assert known.position[0, 0, 0].tolist() == then
+    assert known.age[0, 0].tolist() == [min(t, tau), 0, -1]
+    assert known.distance[0, 0, 0] == pytest.approx(math.dist(then, (0, 0)))
+    if t >= tau:
+        for name in ("regime", "position", "distance", "age"):
+            assert np.array_equal(getattr(known, name), getattr(plain, name))
+    else:
+        assert plain.regime[0, 0].tolist() == [MISSING, FRESH, MISSING]
+
+
+def test_a_known_start_per_env_applies_only_where_set():
+    own = np.zeros((2, 1, 2), np.int64)
+    current = np.array([[(12, 16)], [(12, 16)]], np.int64)
+    hist = np.zeros((2, 6, 1, 2), np.int64)
+    hist[:, 0] = (3, 4)  # the start, time 0
+    res = perceive(
+        own,
+        current,
+        np.ones((2, 1), bool),
+        hist,
+        np.array([2, 2]),
+        10.0,
+        20.0,
+        5,
+        known_start=np.array([True, False]),
+    )
+    assert res.regime[:, 0, 0].tolist() == [DELAYED, MISSING]
+    assert res.age[:, 0, 0].tolist() == [2, -1]
+    assert res.position[0, 0, 0].tolist() == [3, 4]
+
+
 def test_t_zero_with_tau_positive():
     current = np.array([(15, 0), (0, 3)])
     res = run_one([(0, 0)], [current], 0, 10.0, 20.0, 3)

@@ -189,6 +189,10 @@ class EnvConfig:
     max_report_age: int = 0
     """For how many steps after it arrived a link's newest report is still perceived when
     no new one comes (the link is then 'stale'); 0: stale is missing, as in the paper."""
+    known_start: bool = False
+    """Before a report of the delayed band can exist (t < its delay), the link reports the
+    evader's start position (age t); False: such a link is missing, as the paper's eq. 21
+    has it (docs/rules.md, reading 5)."""
 
     def __post_init__(self) -> None:
         size = self.arena_size
@@ -277,6 +281,8 @@ class EnvConfig:
         object.__setattr__(self, "packet_loss", float(loss))
         if not isinstance(self.loss_in_fresh, bool):
             _fail("loss_in_fresh", self.loss_in_fresh, "expected True or False")
+        if not isinstance(self.known_start, bool):
+            _fail("known_start", self.known_start, "expected True or False")
 
     def _check_physical(self) -> None:
         """The physical knobs (docs/rules.md: Physical mode); grid mode takes their defaults."""

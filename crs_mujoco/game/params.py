@@ -75,6 +75,7 @@ class Params:
     packet_loss: float | np.ndarray = per_env(np.float64)
     loss_in_fresh: bool | np.ndarray = per_env(np.bool_)
     max_report_age: int | np.ndarray = per_env(np.int64)
+    known_start: bool | np.ndarray = per_env(np.bool_)
 
     @property
     def uniform(self) -> bool:

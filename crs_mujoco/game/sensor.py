@@ -109,6 +109,7 @@ def perceive(
     rd,
     tau,
     visible: np.ndarray | None = None,
+    known_start=False,
 ) -> Perception:
     """Apply the rc / rd / tau bands.
 
@@ -117,6 +118,8 @@ def perceive(
     H > tau, slot `t % H` holds the evaders' true positions at time t; t: (B,) int64 steps.
     rc, rd (cells) and tau (steps): scalars, or (B,) arrays of per-env values.
     visible: (B, NP, NE) bool, False where the arena blocks the link; None: nothing blocks.
+    known_start: scalar or (B,) bool; where True, a link of the delayed band before
+    t = tau reports the evader's start position (slot of time 0, age t) instead of none.
     """
     p = pursuer_pos[:, :, None, :]
     true_d = distance(p, evader_pos[:, None, :, :])
@@ -124,7 +127,8 @@ def perceive(
     if visible is not None:
         in_play = in_play & visible
     fresh = (true_d <= Params.per_pursuer(rc, 3)) & in_play
-    late = (t >= tau)[:, None, None] & in_play  # a delayed position exists from t = tau on
+    # a delayed position exists from t = tau on (before it, the start's where known_start)
+    late = ((t >= tau) | known_start)[:, None, None] & in_play
     delayed = (true_d <= Params.per_pursuer(rd, 3)) & late & ~fresh
 
     position = np.where(fresh[..., None], evader_pos[:, None], p)
@@ -133,12 +137,16 @@ def perceive(
     # The distance to the perceived position: the true one where fresh, to the position
     # at t - tau where delayed (looked up only when some link is delayed).
     if np.count_nonzero(delayed):
-        old = history[rows(len(t)), ring_index(t - tau, history.shape[1])]  # (B, NE, 2)
+        then = np.maximum(t - tau, 0)  # t - tau, or the start before t = tau (known_start)
+        old = history[rows(len(t)), ring_index(then, history.shape[1])]  # (B, NE, 2)
         position = np.where(delayed[..., None], old[:, None], position)
         dist = np.where(fresh | delayed, distance(p, position), np.inf)
     else:
         dist = np.where(fresh, true_d, np.inf)
-    return Perception(regime, position, dist, paper_age(regime, tau))
+    age = paper_age(regime, tau)
+    if np.any(known_start):
+        age = np.where(regime == DELAYED, np.minimum(age, t[:, None, None]), age)
+    return Perception(regime, position, dist, age)
 
 
 def paper_age(regime: np.ndarray, tau) -> np.ndarray:
@@ -190,6 +198,7 @@ class PaperSensor:
             params.rd,
             params.tau,
             visible,
+            params.known_start,
         )
 
 
@@ -240,6 +249,8 @@ class ChannelSensor:
         lost = noise[..., 1] < Params.col(params.packet_loss, 3)
         fresh = in_rc & seen & ~(lost & Params.col(params.loss_in_fresh, 3))
         now = t[:, None, None]
+        # before its delay has passed, a report exists only where the start is known
+        delay = np.where(Params.col(params.known_start, 3), np.minimum(delay, now), delay)
         delayed = in_rd & ~in_rc & seen & ~lost & (now >= delay)
 
         position = np.where(fresh[..., None], evader_pos[:, None], p)

@@ -81,6 +81,8 @@ def delay_caption(cfg: EnvConfig) -> str:
         parts.append(f"loss {cfg.packet_loss:g}{' (all)' if cfg.loss_in_fresh else ''}")
     if cfg.max_report_age:
         parts.append(f"keep {cfg.max_report_age}")
+    if cfg.known_start:
+        parts.append("start known")
     return "   ".join(parts)
 
 
