@@ -126,6 +126,13 @@ def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:
     return cycles
 
 
+ANALYSIS_EXCEPTIONS = {
+    ("analysis.blind_start", "crs_mujoco.experiments.rollout"): "it measures the rules "
+    "themselves on the grid's cells, playing the fixed policies, rather than reading rows",
+}
+"""The analysis reads rows; these modules of it also play episodes, and why."""
+
+
 def test_there_is_no_import_circle():
     assert _cycles(_graph()) == []
 
@@ -136,9 +143,10 @@ def test_layers_import_only_downwards():
         layer = _layer(module)
         for target in targets:
             if module.startswith("analysis"):
-                if target.startswith("crs_mujoco") and target not in (
-                    "crs_mujoco.files",
-                    "crs_mujoco.experiments.grid",
+                if (
+                    target.startswith("crs_mujoco")
+                    and target not in ("crs_mujoco.files", "crs_mujoco.experiments.grid")
+                    and (module, target) not in ANALYSIS_EXCEPTIONS
                 ):
                     bad.append((module, target))
                 continue

@@ -66,7 +66,8 @@ torch_threads = 1
 device = "cpu"
 """
 """Four cells in two chunks (one per team size), about 3 s each."""
-DEADLINE_S = 60
+DEADLINE_S = 300
+"""Catches a hang; generous, since the suite's workers share the cores with each other."""
 
 
 def command(*args) -> list[str]:
