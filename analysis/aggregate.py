@@ -222,14 +222,11 @@ CROSSPLAY_KEYS = ("learned-vs-rule", "rule-vs-learned", "learned-vs-random", "ra
 """The cross-play pairings of a row (pursuers first; `crs_mujoco.learn.crossplay`)."""
 CROSSPLAY_FIELDS = tuple("xp_" + k.replace("-", "_") for k in CROSSPLAY_KEYS)
 """Table columns: each pairing's success rate, the mean over the seeds."""
+CELL_FIELDS = ("experiment", "setting", "scenario", "n_pursuers", "n_evaders", "axis", "x")
+"""The columns that name a point of a figure (a cell in one experiment), first in every
+table of the analysis."""
 TABLE_FIELDS = (
-    "experiment",
-    "setting",
-    "scenario",
-    "n_pursuers",
-    "n_evaders",
-    "axis",
-    "x",
+    *CELL_FIELDS,
     "seeds",
     "test_episodes",
     "success_rate",

@@ -24,6 +24,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from analysis.aggregate import CELL_FIELDS
 from analysis.experiments import EXPERIMENTS
 from crs_mujoco.experiments.grid import GRID_SETTINGS, expand, sweep_preset_names
 from crs_mujoco.experiments.rollout import FIXED_POLICIES, fixed_policy, play
@@ -31,13 +32,7 @@ from crs_mujoco.files import atomic_write, write_csv, write_json
 
 PRESETS = ("delay_one_evader", "delay_two_evaders", "radius", "ratio")
 COLUMNS = (
-    "experiment",
-    "setting",
-    "scenario",
-    "n_pursuers",
-    "n_evaders",
-    "axis",
-    "x",
+    *CELL_FIELDS,
     "episodes",
     "success_rate",
     "never_seen",
@@ -110,9 +105,6 @@ def measure(
     `env.known_start=true`: the same cells with the start positions known)."""
     from tqdm.auto import tqdm
 
-    for name, side in ((pursuer, "pursuer"), (evader, "evader")):
-        if name not in FIXED_POLICIES:
-            raise ValueError(f"unknown {side} policy {name!r}: expected one of {FIXED_POLICIES}")
     if episodes is not None and episodes < 1:
         raise ValueError(f"--episodes={episodes} is invalid: expected >= 1")
     cells = [
@@ -150,8 +142,8 @@ def markdown(rows: list[dict], meta: dict) -> str:
     ]
     panels: dict[tuple, list[dict]] = {}
     for r in rows:
-        panels.setdefault((r["experiment"], r["scenario"], r["n_pursuers"], r["n_evaders"]), [])
-        panels[(r["experiment"], r["scenario"], r["n_pursuers"], r["n_evaders"])].append(r)
+        key = (r["experiment"], r["scenario"], r["n_pursuers"], r["n_evaders"])
+        panels.setdefault(key, []).append(r)
     for (experiment, scenario, npur, nev), items in panels.items():
         axis = items[0]["axis"]
         lines += [
