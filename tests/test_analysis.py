@@ -165,6 +165,13 @@ def test_bootstrap_intervals_cover_the_estimate_and_shrink_with_episodes():
     assert lo < 0.5 < hi and hi - lo < 0.15
     slo, shi = p.ci("steps")
     assert slo < p.steps < shi
+    # four times the episodes (same rates): the binomial part of the width halves
+    more = [make_row("delay", "tau", 1, 0.5, s) for s in range(3)]
+    for row in more:
+        row["test"]["episodes"] *= 4
+    (q,) = boot(more)
+    qlo, qhi = q.ci("success")
+    assert qlo < 0.5 < qhi and qhi - qlo < 0.7 * (hi - lo)
     # a cell's replicates do not depend on the other rows analysed with it
     other = [make_row("delay", "tau", 2, 0.3, s) for s in range(3)]
     together = {

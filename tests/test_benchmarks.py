@@ -33,7 +33,7 @@ def test_benchmark_scripts_are_importable(name):
     assert callable(module.main)
 
 
-def test_benchmark_options_parse():
+def test_benchmark_options_parse(capsys):
     assert load("env_throughput").parse_args(["--quick", "--no-sisl"]).quick
     assert load("train_throughput").parse_args(["--threads", "1"]).threads == 1
     assert load("render_throughput").parse_args(["--quick"]).quick
@@ -51,15 +51,17 @@ def test_benchmark_options_parse():
     ):
         with pytest.raises(SystemExit):
             load("sweep_throughput").parse_args(bad)
+        assert bad[0] in capsys.readouterr().err  # the refusal names the option
 
 
-def test_the_physics_layout_benchmark_steps_both_layouts_alike():
+def test_the_physics_layout_benchmark_steps_both_layouts_alike(capsys):
     """The tiled model and the rollout of one arena's states give the same positions."""
     bench = load("physics_layout")
     assert bench.parse_args(["--envs", "8", "--obstacles", "0"]).envs == 8
     for bad in (["--envs", "0"], ["--obstacles", "-1"], ["--substeps", "0"]):
         with pytest.raises(SystemExit):
             bench.parse_args(bad)
+        assert bad[0] in capsys.readouterr().err
     tiled = bench.run_tiled(4, 2, 5, 3)
     rolled = bench.run_rollout(4, 2, 5, 3, threads=1)
     assert tiled["qpos"].shape == rolled["qpos"].shape == (4 * bench.AGENTS * 2,)

@@ -379,6 +379,14 @@ def test_bad_channel_knobs_name_the_field(kwargs, match):
         EnvConfig(**kwargs)
 
 
+def test_channel_knobs_are_accepted_at_their_edges():
+    """tau_max = tau (a geometric delay that is always tau_min + 0.. capped at tau),
+    tau_min = tau (a uniform delay of exactly tau), a loss just under 1."""
+    assert EnvConfig(tau=5, tau_dist="geometric", tau_min=1, tau_max=5).max_delay == 5
+    assert EnvConfig(tau=5, tau_dist="uniform", tau_min=5).max_delay == 5
+    assert EnvConfig(packet_loss=0.999).packet_loss == 0.999
+
+
 def test_initial_reports_are_those_of_t_0():
     """A report that arrives at t = 0 is kept: at t = 1 without a report the link is stale."""
     keep = dataclasses.replace(BASE, max_report_age=1, rc=8.0, rd=9.0)

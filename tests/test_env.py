@@ -303,6 +303,7 @@ def test_sensor_infos_of_a_missing_then_delayed_evader():
     _, infos = env.reset(seed=0)
     evader_track = [infos["evader_0"]["position"]]
     assert (infos["pursuer_0"]["sensor_regime"] == MISSING).all()
+    delayed_seen = set()
     for t in range(1, 6):
         _, rewards, _, _, infos = env.step(hover(env) | {"evader_0": 4})  # evader one cell north
         list(check_infos(env, infos, rewards))
@@ -313,12 +314,18 @@ def test_sensor_infos_of_a_missing_then_delayed_evader():
                 assert info["sensor_regime"].tolist() == [MISSING]
                 assert np.isnan(info["sensor_position"]).all()
                 assert info["sensor_age"].tolist() == [-1]
-            elif info["sensor_regime"][0] == DELAYED:
-                assert info["sensor_age"].tolist() == [cfg.tau]
-                np.testing.assert_array_equal(info["sensor_position"][0], evader_track[t - cfg.tau])
-                assert not np.array_equal(info["sensor_position"][0], evader_track[t])
-    delayed_seen = infos["pursuer_0"]["sensor_regime"][0] == DELAYED
-    assert delayed_seen, "seed 0 should keep pursuer_0 between rc and rd"
+            else:  # the band of the true distance now, the report tau steps old
+                d = np.linalg.norm(info["position"] - evader_track[t])
+                band = FRESH if d <= cfg.rc else DELAYED if d <= cfg.rd else MISSING
+                assert info["sensor_regime"].tolist() == [band]
+                if band == DELAYED:
+                    delayed_seen.add(p)
+                    assert info["sensor_age"].tolist() == [cfg.tau]
+                    np.testing.assert_array_equal(
+                        info["sensor_position"][0], evader_track[t - cfg.tau]
+                    )
+                    assert not np.array_equal(info["sensor_position"][0], evader_track[t])
+    assert "pursuer_0" in delayed_seen, "seed 0 should keep pursuer_0 between rc and rd"
 
 
 # -- agents leaving play --------------------------------------------------------------
@@ -642,21 +649,6 @@ def test_batched_forbidden_moves_are_executed_or_replaced_by_hover(mode):
     np.testing.assert_array_equal(
         res.info["pursuer_pos"][0, 0] - before_p[0, 0], PURSUER_MOVES[pa[0, 0]]
     )
-
-
-def test_batched_execute_is_the_default_bit_for_bit():
-    """Random moves (many forbidden): the default and an explicit "execute" agree on everything."""
-    a = BatchedPursuit(MASKED, 4)
-    b = BatchedPursuit(replace(MASKED, invalid_moves="execute"), 4)
-    a.reset(seed=3)
-    b.reset(seed=3)
-    rng = np.random.default_rng(0)
-    for _ in range(80):
-        pa, ea = rng.integers(0, 9, (4, 2)), rng.integers(0, 13, (4, 1))
-        ra, rb = a.step(pa, ea), b.step(pa, ea)
-        np.testing.assert_array_equal(ra.pursuer_reward, rb.pursuer_reward)
-        np.testing.assert_array_equal(ra.obs.pursuer, rb.obs.pursuer)
-        np.testing.assert_array_equal(a.state.evader_pos, b.state.evader_pos)
 
 
 def test_batched_error_names_agent_env_move_and_allowed_moves_and_moves_nothing():

@@ -282,12 +282,15 @@ def test_events_log_captures_and_episode_ends(log_path, played):
 
 
 def test_read_log_rebuilds_the_traces(log_path, played):
-    for got, want in zip(read_log(log_path).traces, played[0]):
+    traces = read_log(log_path).traces
+    assert len(traces) == len(played[0]) > 0
+    for got, want in zip(traces, played[0], strict=True):
         assert got.config == want.config and got.length == want.length
-        for a, b in zip(got.frames, want.frames):
+        assert len(got.frames) == len(want.frames) and len(got.steps) == len(want.steps) > 0
+        for a, b in zip(got.frames, want.frames, strict=True):
             for name in ("pursuer_pos", "evader_pos", "regime", "perceived_pos", "evader_captured"):
                 np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
-        for a, b in zip(got.steps, want.steps):
+        for a, b in zip(got.steps, want.steps, strict=True):
             for name in ("pursuer_action", "evader_mask", "pursuer_reward", "evader_blocked"):
                 np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
             assert a.outcome == b.outcome

@@ -153,6 +153,14 @@ def test_bad_physical_knobs_name_the_field(kwargs, match):
         walled(**kwargs)
 
 
+def test_physical_knobs_are_accepted_at_their_edges():
+    """The smallest substeps that keep a substep's travel under the radius (6 at 0.4 m),
+    a capture radius of exactly two body radii, and the largest body radius."""
+    assert walled(physics_substeps=6).physics_substeps == 6
+    assert walled(capture_radius=0.8).capture_radius == 0.8
+    assert walled(body_radius=0.5).body_radius == 0.5
+
+
 def test_physical_knobs_need_the_physical_mode_and_its_substeps_default():
     assert walled().physics_substeps == 10 and EnvConfig().physics_substeps == 1
     assert walled(capture_radius=0.5, agent_contacts=False).capture_radius == 0.5

@@ -53,6 +53,17 @@ def test_capture_counts_crossing_paths_within_capture_radius_at_a_substep(offset
     assert bool(out.info["success"][0]) is caught
 
 
+@pytest.mark.parametrize("gap, caught", [(0.5, True), (0.5 + 2**-20, False)])
+def test_capture_radius_is_inclusive_at_its_exact_edge(gap, caught):
+    """Two bodies at rest exactly capture_radius apart (0.5 m: exact in floating point)
+    are within it (<=); a hair farther is not."""
+    cfg = replace(WALLED, agent_contacts=False, capture_radius=0.5, **STIFF)
+    env = started(cfg, [[20, 50], [80, 80]], [[20, 50 + gap]])
+    out = env.step(*moves(env, [HOVER, HOVER], [HOVER]))
+    assert out.info["evader_pos"][0, 0, 1] == 50 + gap  # nobody moved
+    assert bool(out.info["captured"][0, 0]) is caught
+
+
 def test_closest_approach_against_dense_sampling():
     from crs_mujoco.sim.physical import closest_approach
 
@@ -308,26 +319,45 @@ def test_physical_logs_keep_float_positions_and_obstacles_and_verify_exactly(tmp
     traces = _physical_traces(cfg)
     path = write_log(tmp_path / "physical.mcap", traces)
     contents = read_log(path)
-    for got, want in zip(contents.traces, traces):
+    assert len(contents.traces) == len(traces) > 0
+    for got, want in zip(contents.traces, traces, strict=True):
         assert got.obstacles == want.obstacles and len(got.obstacles) == 6
-        for a, b in zip(got.frames, want.frames):
+        assert len(got.frames) == len(want.frames) > 1
+        for a, b in zip(got.frames, want.frames, strict=True):
             assert a.pursuer_pos.dtype == np.float64
             assert np.array_equal(a.pursuer_pos, b.pursuer_pos)  # floats round-trip exactly
             assert np.array_equal(a.evader_pos, b.evader_pos)
     assert any(not np.array_equal(f.evader_pos, np.rint(f.evader_pos)) for f in traces[0].frames)
     assert verify_log(contents) == []
     # the scene: one entity per obstacle, and each link says whether an obstacle blocks it
-    trace = traces[0]
     blocked_seen = set()
-    for t in range(len(trace.frames)):
-        scene = scene_update(trace, t, t * 10**9, trail=5)
-        ids = [e.id for e in scene.entities]
-        assert [i for i in ids if i.startswith("obstacle/")] == [f"obstacle/{n}" for n in range(6)]
-        for e in scene.entities:
-            for m in e.metadata:
-                if m.key.startswith("blocked/"):
-                    blocked_seen.add(m.value)
+    for trace in traces:
+        for t in range(len(trace.frames)):
+            scene = scene_update(trace, t, t * 10**9, trail=5)
+            ids = [e.id for e in scene.entities]
+            assert [i for i in ids if i.startswith("obstacle/")] == [
+                f"obstacle/{n}" for n in range(6)
+            ]
+            for e in scene.entities:
+                for m in e.metadata:
+                    if m.key.startswith("blocked/"):
+                        blocked_seen.add(m.value)
     assert blocked_seen <= {"true", "false"} and "false" in blocked_seen
+    # a box on pursuer 0's link at t = 0 blocks it: the scene says so
+    trace = traces[0]
+    mid = (trace.frames[0].pursuer_pos[0] + trace.frames[0].evader_pos[0]) / 2
+    box = {"shape": "box", "center": mid.tolist(), "half_size": [0.25, 0.25]}
+    walled = dataclasses.replace(trace, obstacles=[*trace.obstacles, box])
+
+    def blocked_flags(tr):
+        return {
+            e.id: {m.key: m.value for m in e.metadata}["blocked/evader_0"]
+            for e in scene_update(tr, 0, 0, trail=5).entities
+            if e.id.endswith("/sensor")
+        }
+
+    assert blocked_flags(trace)["pursuer_0/sensor"] == "false"
+    assert blocked_flags(walled)["pursuer_0/sensor"] == "true"
     # a log whose obstacles differ from what its seed draws diverges at once
     moved = [dict(o) for o in trace.obstacles]
     moved[0]["center"] = [moved[0]["center"][0] + 1.0, moved[0]["center"][1]]

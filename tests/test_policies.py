@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import scipy.stats
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -149,9 +150,14 @@ def test_uniform_covers_all_allowed_moves_evenly():
         counts = np.bincount(moves[:, n], minlength=13)
         allowed = np.flatnonzero(row)
         assert set(np.flatnonzero(counts).tolist()) == set(allowed.tolist())
+        if len(allowed) == 1:
+            assert counts[allowed[0]] == 4000
+            continue
+        # Pearson's chi-squared against the even share, at p = 1e-4: a move drawn 20% too
+        # often (of 5) gives about 40 against the bound of 23.5 at 4 degrees of freedom.
         expected = 4000 / len(allowed)
-        # Each allowed move within 25% of its share: far outside the noise (a few %).
-        assert np.all(np.abs(counts[allowed] - expected) < 0.25 * expected), counts
+        chi2 = ((counts[allowed] - expected) ** 2 / expected).sum()
+        assert chi2 < scipy.stats.chi2.ppf(1 - 1e-4, len(allowed) - 1), counts
 
 
 def test_uniform_same_seed_same_moves():

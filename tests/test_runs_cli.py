@@ -400,8 +400,11 @@ def test_eval_refuses_a_shared_pursuer_network_from_a_run_with_other_agent_count
     train_cli(write_preset(presets, 2, "rule"), two, "--episodes", "1", "--test-episodes", "1")
     train_cli(write_preset(presets, 3, "rule"), three, "--episodes", "1", "--test-episodes", "1")
     shutil.copy(two / "policy.pt", three / "policy.pt")
-    with pytest.raises(SystemExit):
+    with pytest.raises(SystemExit) as err:
         main(["eval", "--run", str(three), "--quiet"])
+    message = str(err.value.code)
+    assert message.startswith("error: ") and "policy.pt" in message
+    assert "n_pursuers=2" in message and "n_pursuers=3" in message
 
 
 def test_resuming_from_a_checkpoint_of_another_run_is_a_clear_error(

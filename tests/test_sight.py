@@ -74,9 +74,10 @@ def test_one_call_casts_every_pursuer_to_every_evader_and_bodies_never_block():
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
     a = np.array([[0.0, 5.0], [0.0, 9.0]])
-    b = np.array([[10.0, 5.0], [2.0, 5.0], [10.0, 9.0]])
+    b = np.array([[10.0, 5.0], [3.5, 5.0], [10.0, 9.0]])
     got = rays_blocked(model, data, a, b)
-    # the agent's body at (2.5, 5) lies on the first two rays of pursuer 0 and blocks neither
+    # the agent's body (x 2.1..2.9 at y = 5) lies on the first two rays of pursuer 0; the
+    # second crosses it and ends before the box (x 4..6), so only the box blocks
     assert got.tolist() == [[True, False, False], [False, False, False]]
     assert rays_blocked(sight_model([]), data, a, b).shape == (2, 3)
 

@@ -201,7 +201,8 @@ def test_rows_resume_and_a_different_grid_is_refused(tiny, tmp_path):
     row = next(iter(rows.values()))
     assert row["setting"] == "walled-halfplane" and row["experiments"] == ["delay"]
     assert row["test"]["episodes"] == 3 and len(row["train"]["pursuer_reward"]) == 3
-    assert 0.0 <= row["test"]["success_rate"] <= 1.0
+    rate = row["test"]["success_rate"]  # successes of 3 test episodes
+    assert any(rate == pytest.approx(k / 3) for k in range(4)), rate
     grid = json.loads((out / "grid.json").read_text())
     assert set(grid["cells"]) == {r["cell_id"] for r in rows.values()}
 

@@ -33,7 +33,7 @@ class DQNConfig:
     learning_starts: int = 1000
     """Env steps of a run before its first update."""
     loss: str = "mse"
-    """'mse' (the paper's eq. 17) or 'huber'."""
+    """'mse' (the paper's eqs. 17, 25 and 31) or 'huber'."""
     double: bool = False
     """Double DQN: the online net chooses the bootstrap move, the target net scores it."""
     eps_start: float = 1.0
