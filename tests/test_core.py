@@ -331,7 +331,9 @@ def test_wall_stops_an_evader_once_per_step_even_on_a_corner(start, move, end):
     assert new.evader_in_play[0].tolist() == [True]
     assert tr.evader_terms["reward/boundary"][0].tolist() == [-PENALTY]
     de = (math.dist(end, pursuers[0]) + math.dist(end, pursuers[1])) / 2
-    assert_rewards(tr, tr.pursuer_reward[0], [ref_evader_shaping(de) - PENALTY])
+    np.testing.assert_allclose(
+        tr.evader_reward[0], [ref_evader_shaping(de) - PENALTY], rtol=0, atol=1e-12
+    )
     assert not tr.terminated[0]
 
 
@@ -494,7 +496,7 @@ def test_pursuer_shaping_when_every_evader_is_missing(evaders):
     state = make_state(cfg, [(3, 3)], evaders)
     _, tr, perception = step(cfg, state, [HOVER], [HOVER, HOVER])
     assert (perception.regime[0, 0] == MISSING).all()
-    assert_rewards(tr, [-PENALTY], tr.evader_reward[0])
+    np.testing.assert_allclose(tr.pursuer_reward[0], [-PENALTY], rtol=0, atol=1e-12)
 
 
 def test_pursuer_shaping_with_evader_out_of_play_and_the_other_far():
