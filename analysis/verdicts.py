@@ -69,6 +69,18 @@ CLAIMS = {
     "(Figs. 11-12)",
     "ratio_up_down_up": "success against rc / rd shows increase, decrease, increase (Figs. 13-14)",
 }
+# what a claim's table holds where it is not what its name suggests (the steps claims
+# are judged on minus the mean steps); printed under the claim's heading in verdicts.md
+_STEPS_RHO = (
+    "rho is Spearman's of tau and *minus* the mean steps (fewer steps is better): "
+    "below 0, the steps rise with tau."
+)
+TABLE_NOTES = {
+    "delay_steps_rise": _STEPS_RHO,
+    "delay_steps_rise_pooled": _STEPS_RHO,
+    "radius_steps_valley": "values are *minus* the mean steps at each radius (fewer steps "
+    "is better), so the steps' interior valley is an interior peak of these values.",
+}
 
 
 # -- statistics on (B, n) replicate matrices ------------------------------------------
@@ -495,6 +507,8 @@ def markdown(claims: dict, meta: dict) -> str:
                 )
             )
             continue
+        if name in TABLE_NOTES:
+            lines += [TABLE_NOTES[name], ""]
         stat_keys = [k for k in panels[0] if k not in ("setting", "scenario", "team", "verdict")]
         lines.append("| setting | scenario | team | " + " | ".join(stat_keys) + " | verdict |")
         lines.append("|---" * (4 + len(stat_keys)) + "|")

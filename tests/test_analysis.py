@@ -285,6 +285,11 @@ def test_analyze_writes_table_verdicts_and_figures_and_rebuilds_from_its_rows(tm
     )
     assert (again / "table.csv").read_text() == (out / "table.csv").read_text()
     assert (again / "verdicts.md").read_text() == (out / "verdicts.md").read_text()
+    # the steps claims' tables say that they hold minus the steps, under their own heading
+    text = (out / "verdicts.md").read_text()
+    for claim in ("delay_steps_rise", "radius_steps_valley"):
+        section = text.split(f"## {verdicts.CLAIMS[claim]}\n")[1].split("\n## ")[0]
+        assert verdicts.TABLE_NOTES[claim] in section
     from analysis import figures
 
     pts = aggregate.points(aggregate.load_rows([out / "rows.jsonl.gz"]))
