@@ -375,9 +375,10 @@ def analyze(
     `experiments`: only these experiments' points (a cell shared with another
     experiment counts in the named ones alone); all rows are still consolidated."""
     from analysis import verdicts as verdicts_mod
-    from crs_mujoco.files import atomic_write, write_json
+    from crs_mujoco.files import atomic_write, refuse_foreign_folder, writable_folder, write_json
 
-    out = Path(out)
+    out = writable_folder(Path(out))
+    refuse_foreign_folder(out, "analysis")
     rows = load_rows(sources)
     if not rows:
         raise ValueError(f"no result rows in {[str(s) for s in sources]}")

@@ -168,6 +168,30 @@ def refuse_training_run(out: Path, command: str) -> None:
         )
 
 
+FOLDER_KINDS = {
+    "train": ("a training run", TRAINING_FILES),
+    "sweep": ("a sweep", ("grid.json",)),
+    "analysis": ("an analysis", ("verdicts.json",)),
+}
+"""Each folder-writing command, what it calls its folder and the files that mark one."""
+
+
+def refuse_foreign_folder(out: Path, command: str) -> None:
+    """Refuse to write the results of `command` (a key of FOLDER_KINDS, or eval, rollout)
+    into a folder another command made (a training run, a sweep, an analysis), where its
+    files would mix with, or replace, that command's results. A folder of `command`'s own
+    kind is its to resume or remake."""
+    out = Path(out)
+    for maker, (kind, markers) in FOLDER_KINDS.items():
+        held = [name for name in markers if (out / name).is_file()]
+        if held and maker != command:
+            how = "python -m analysis" if maker == "analysis" else f"crs-mujoco {maker}"
+            raise ValueError(
+                f"--out {out} holds {kind} ({held[0]}, written by {how}): {command} would "
+                "mix its results into that folder; choose another --out"
+            )
+
+
 def _git_revision() -> str | None:
     try:
         return subprocess.run(

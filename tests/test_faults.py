@@ -191,6 +191,64 @@ def test_eval_and_rollout_out_into_a_training_run_are_refused(command, run_copy)
     assert main([*TRAIN, "--log-episodes", "test:all", "--out", str(run_copy)]) == run_copy
 
 
+@pytest.fixture(scope="module")
+def analysed(swept, tmp_path_factory) -> Path:
+    """An analysis of the tiny sweep (no figures). Read only."""
+    from analysis import aggregate
+
+    out = tmp_path_factory.mktemp("analysed") / "analysis"
+    aggregate.analyze([swept], out, replicates=100, figures=False)
+    return out
+
+
+FOREIGN = [
+    ("train", "sweep"),
+    ("train", "analysis"),
+    ("sweep", "train"),
+    ("sweep", "analysis"),
+    ("analysis", "train"),
+    ("analysis", "sweep"),
+    ("eval", "sweep"),
+    ("eval", "analysis"),
+    ("rollout", "sweep"),
+    ("rollout", "analysis"),
+]
+
+
+@pytest.mark.parametrize(("command", "folder"), FOREIGN)
+def test_a_command_out_into_another_commands_folder_is_refused(
+    command, folder, trained, swept, analysed, grid, tmp_path
+):
+    """train --out SWEEP wrote a run's files among a sweep's rows, sweep --out RUN wrote
+    rows/ and grid.json into a training run, an analysis went into either: one folder
+    then held two commands' results, and the next command read the wrong ones.
+
+    Chosen behaviour: a folder another command made (a training run's checkpoint.pt /
+    policy.pt, a sweep's grid.json, an analysis's verdicts.json) is refused with a
+    one-line error naming the folder and what it holds; nothing in it changes.
+    """
+    out = tmp_path / folder
+    shutil.copytree({"train": trained, "sweep": swept, "analysis": analysed}[folder], out)
+    before = files_of(out)
+    holds = {"train": "a training run", "sweep": "a sweep", "analysis": "an analysis"}[folder]
+    if command == "analysis":
+        from analysis import aggregate
+
+        with pytest.raises(SystemExit) as stop:
+            aggregate.main([str(swept), "--out", str(out), "--bootstrap", "100", "--no-figures"])
+        message = str(stop.value.code)
+    else:
+        argv = {
+            "train": [*TRAIN, "--out", out],
+            "sweep": sweep_argv(grid, out),
+            "eval": ["eval", "--run", trained, "--quiet", "--out", out],
+            "rollout": [*ROLLOUT, "--out", out],
+        }[command]
+        message = error_of(argv)
+    assert_clear(message, out, holds, "choose another --out")
+    assert files_of(out) == before
+
+
 @pytest.mark.parametrize("damage", ["empty", "truncated"])
 def test_a_damaged_sweep_row_is_trained_again(damage, swept, grid, tmp_path, capsys):
     """A damaged sweep row (empty or truncated file) counted as done and was never retrained."""

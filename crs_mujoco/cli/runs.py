@@ -17,6 +17,7 @@ from crs_mujoco.files import (
     format_summary,
     provenance,
     read_json,
+    refuse_foreign_folder,
     refuse_training_run,
     writable_folder,
     write_csv,
@@ -39,6 +40,7 @@ def cmd_rollout(args: argparse.Namespace) -> Path | None:
         if args.out is not None:
             writable_folder(args.out)
             refuse_training_run(Path(args.out), "rollout")
+            refuse_foreign_folder(Path(args.out), "rollout")
         fields = {}
         for item in args.set:
             _, name, value = presets.parse_override(item, sections=("env",))
@@ -115,6 +117,7 @@ def cmd_train(args: argparse.Namespace) -> Path:
 
     try:
         writable_folder(args.out)
+        refuse_foreign_folder(Path(args.out), "train")
         run = presets.build_run(_run_sections(args))
         log = _log_selection(args)
         log.check_runs(len(run.seeds))
@@ -172,6 +175,7 @@ def cmd_eval(args: argparse.Namespace) -> Path:
     try:
         if args.out is not None:
             writable_folder(args.out)
+            refuse_foreign_folder(Path(args.out), "eval")
         summary, out = evaluate(
             Path(args.run),
             args.episodes,

@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 
 from crs_mujoco.experiments.grid import ALL_PRESETS, MAX_RUNS
-from crs_mujoco.files import writable_folder
+from crs_mujoco.files import refuse_foreign_folder, writable_folder
 
 
 def format_sweep_summary(summary: dict) -> str:
@@ -116,6 +116,7 @@ def cmd_sweep(args: argparse.Namespace) -> Path:
 
     try:
         writable_folder(args.out)
+        refuse_foreign_folder(Path(args.out), "sweep")
         index, _, count = args.shard.partition("/")
         try:
             shard = (int(index), int(count))
