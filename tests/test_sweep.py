@@ -488,3 +488,45 @@ def test_a_chunk_another_live_process_trains_is_skipped_and_a_stale_lock_taken_o
     assert sweep.run_sweep([tiny], out, setting="walled", progress=False)["new_rows"] == len(
         chunks[0].members
     )
+
+
+def test_a_chunk_another_process_ended_while_this_one_waited_is_not_trained_again(
+    tiny, tmp_path, monkeypatch, capsys
+):
+    """Two processes of one shard: the second skipped the chunk the first held, and when
+    the first ended it and moved on to the next chunk on its list (made at its start),
+    it took that chunk's free lock and trained all of its runs again, for nothing."""
+    import shutil
+
+    chunks = grid.chunks(grid.expand([tiny], "walled"), [0])
+    assert len(chunks) == 2
+    finished = tmp_path / "finished"
+    sweep.run_sweep([tiny], finished, setting="walled", progress=False)
+    out = tmp_path / "out"
+    first = chunks[0]
+    take, trained = sweep.take_chunk_lock, []
+
+    def take_after_the_other_process_ended_it(lock):
+        if lock.name == f"{first.chunk_id}.lock":  # the other process's rows land now
+            (out / "rows").mkdir(parents=True, exist_ok=True)
+            for c, seed in first.members:
+                name = sweep.row_name(c.cell_id, seed)
+                shutil.copy(finished / "rows" / name, out / "rows" / name)
+        return take(lock)
+
+    real_train = sweep.train_chunk
+
+    def train_chunk(ch, *args, **kwargs):
+        trained.append(ch.chunk_id)
+        return real_train(ch, *args, **kwargs)
+
+    monkeypatch.setattr(sweep, "take_chunk_lock", take_after_the_other_process_ended_it)
+    monkeypatch.setattr(sweep, "train_chunk", train_chunk)
+    summary = sweep.run_sweep([tiny], out, setting="walled", progress=False)
+    assert trained == [chunks[1].chunk_id]
+    assert summary["new_rows"] == len(chunks[1].members)
+    assert f"chunk {first.chunk_id} was ended by another process" in capsys.readouterr().err
+    assert not (out / "checkpoints" / f"{first.chunk_id}.lock").exists()
+    for c, seed in first.members:  # the other process's rows, untouched
+        name = sweep.row_name(c.cell_id, seed)
+        assert (out / "rows" / name).read_bytes() == (finished / "rows" / name).read_bytes()

@@ -487,6 +487,16 @@ def run_sweep(
                     file=sys.stderr,
                 )
                 continue
+            # another process may have ended this chunk since the work list was made (it
+            # held the lock then): its rows are in, and training it again would waste hours
+            done |= done_runs(rows_dir)
+            if all(key in done for key in ((c.cell_id, s) for c, s in ch.members)):
+                lock.unlink(missing_ok=True)
+                print(
+                    f"chunk {ch.chunk_id} was ended by another process: skipping it",
+                    file=sys.stderr,
+                )
+                continue
             try:
                 env_steps += train_chunk(
                     ch,
