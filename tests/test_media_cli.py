@@ -135,3 +135,19 @@ def test_replay_json_report(tmp_path, run_dir):
     report = json.loads((tmp_path / "r.json").read_text())
     (entry,) = report["files"]
     assert entry["episodes"] == 1 and sum(entry["outcomes"].values()) == 1
+
+
+def test_render_lists_a_few_episodes_and_counts_many():
+    """`render --episodes 600` printed all 600 outcomes on one line."""
+    from types import SimpleNamespace
+
+    from crs_mujoco.cli.media import outcomes
+
+    few = [
+        SimpleNamespace(outcome="captured_all", length=12),
+        SimpleNamespace(outcome="timeout", length=150),
+    ]
+    assert outcomes(few) == "captured_all (12 steps), timeout (150 steps)"
+    many = [SimpleNamespace(outcome="evaders_gone", length=n) for n in range(1, 9)]
+    many += [SimpleNamespace(outcome="captured_all", length=40) for _ in range(3)]
+    assert outcomes(many) == "8 evaders_gone, 3 captured_all (1-40 steps)"

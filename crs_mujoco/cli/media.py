@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import functools
 import math
+from collections import Counter
 from pathlib import Path
 
 from crs_mujoco.files import writable_file, write_json
@@ -127,6 +128,19 @@ def cmd_replay(args: argparse.Namespace) -> int:
     return 1 if diverged or unreadable else 0
 
 
+def outcomes(traces, listed: int = 10) -> str:
+    """Each episode's outcome and length, or for more than `listed` episodes the count of
+    each outcome and the range of the lengths (a line, not a page)."""
+    if len(traces) <= listed:
+        return ", ".join(f"{tr.outcome} ({tr.length} steps)" for tr in traces)
+    counts = Counter(tr.outcome for tr in traces)
+    lengths = [tr.length for tr in traces]
+    return (
+        ", ".join(f"{n} {o}" for o, n in counts.most_common())
+        + f" ({min(lengths)}-{max(lengths)} steps)"
+    )
+
+
 def cmd_render(args: argparse.Namespace) -> int:
     from crs_mujoco.experiments.runs import evaluate
     from crs_mujoco.files import provenance
@@ -154,11 +168,7 @@ def cmd_render(args: argparse.Namespace) -> int:
     traces = sorted(recorder.pop_finished(), key=lambda tr: tr.episode)
     if not traces:
         raise SystemExit(f"error: run index {run} played no episode (the run has fewer runs?)")
-    outcomes = [tr.outcome for tr in traces]
-    print(
-        f"played {len(traces)} test episode(s) of run {run} from {args.run}: "
-        + ", ".join(f"{o} ({tr.length} steps)" for o, tr in zip(outcomes, traces))
-    )
+    print(f"played {len(traces)} test episode(s) of run {run} from {args.run}: {outcomes(traces)}")
     _video(traces, Path(args.out), args)
     return 0
 
