@@ -326,6 +326,17 @@ def test_render_fps_must_be_positive(fps, trained, tmp_path):
     assert not video.exists()
 
 
+@pytest.mark.parametrize("index", ["1", "-1"])
+def test_render_run_index_out_of_range_is_named_before_playing(index, trained, tmp_path):
+    """render --run-index 1 of a one-run folder played every episode first and then said
+    'played no episode (the run has fewer runs?)'; -1 did the same."""
+    video = tmp_path / "v.mp4"
+    argv = ["render", "--run", trained, "--run-index", index, "--size", "64", "--out", video]
+    message = error_of(argv)
+    assert_clear(message, f"--run-index={index}", trained, "1 run(s)", "indices 0-0")
+    assert not video.exists()
+
+
 def test_replay_video_fps_must_be_positive(trained, tmp_path):
     """replay --video --fps 0 shares render's fault."""
     log = sorted((trained / "logs").rglob("*.mcap"))[0]

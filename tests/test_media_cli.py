@@ -119,13 +119,6 @@ def test_render_bad_input_is_a_clear_error(tmp_path):
     with pytest.raises(SystemExit, match="not a run folder"):
         main(["render", "--run", str(tmp_path), "--out", str(tmp_path / "v.mp4")])
 
-
-@pytest.mark.slow
-def test_render_of_a_missing_run_index_is_a_clear_error(run_dir, tmp_path):
-    with pytest.raises(SystemExit, match="run index 3"):
-        main(
-            ["render", "--run", str(run_dir), "--run-index", "3", "--out", str(tmp_path / "v.mp4")]
-        )
     assert not (tmp_path / "v.mp4").exists()
 
 

@@ -601,3 +601,28 @@ def test_obstacles_are_drawn_and_the_perspective_camera_sees_the_arena_at_an_ang
         tilted = r.render(frame, history).astype(int)
     assert tilted.shape == drawn.shape and np.abs(tilted - drawn).mean() > 5
     assert (np.abs(tilted - top).max(-1) < 40).sum() > 50  # the box is in view
+
+
+def test_a_process_may_render_a_frame_and_then_make_an_optimizer():
+    """Rendering with Mesa (EGL / OSMesa, llvmpipe) and then creating a torch optimizer, which
+    imports triton the first time, crashed the process: a segfault in triton's import,
+    whose LLVM clashed with the one Mesa had loaded. Both LLVMs are fine the other way round."""
+    import os
+    import subprocess
+    import sys
+
+    script = (
+        "from crs_mujoco import EnvConfig, PursuitEnv\n"
+        "env = PursuitEnv(EnvConfig(boundary='wall'), render_mode='rgb_array')\n"
+        "env.reset(seed=0)\n"
+        "assert env.render().std() > 0\n"
+        "import torch\n"
+        "torch.optim.Adam([torch.zeros(1, requires_grad=True)])\n"
+        "print('trained after rendering')\n"
+    )
+    env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+    proc = subprocess.run(
+        [sys.executable, "-c", script], capture_output=True, text=True, timeout=300, env=env
+    )
+    assert proc.returncode == 0, (proc.returncode, proc.stderr[-2000:])
+    assert "trained after rendering" in proc.stdout

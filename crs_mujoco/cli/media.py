@@ -142,7 +142,7 @@ def outcomes(traces, listed: int = 10) -> str:
 
 
 def cmd_render(args: argparse.Namespace) -> int:
-    from crs_mujoco.experiments.runs import evaluate
+    from crs_mujoco.experiments.runs import evaluate, read_run_config
     from crs_mujoco.files import provenance
     from crs_mujoco.record.trace import EpisodeRecorder
 
@@ -150,6 +150,16 @@ def cmd_render(args: argparse.Namespace) -> int:
         raise SystemExit(f"error: --episodes={args.episodes} must be >= 1")
     check_video_options(args, args.out)
     run = args.run_index
+    if (Path(args.run) / "config.json").is_file():  # else evaluate says what is missing
+        try:
+            seeds = read_run_config(Path(args.run)).seeds
+        except (TypeError, ValueError) as err:
+            raise SystemExit(f"error: {err}") from None
+        if not 0 <= run < len(seeds):
+            raise SystemExit(
+                f"error: --run-index={run} is invalid: {args.run} holds {len(seeds)} run(s) "
+                f"(seeds {list(seeds)}), indices 0-{len(seeds) - 1}"
+            )
     recorder = EpisodeRecorder(lambda b, ep: b == run and ep < args.episodes)
     try:
         summary, _ = evaluate(

@@ -41,7 +41,8 @@ class DQNConfig:
     eps_end: float = 0.05
     """ε after the decay."""
     eps_decay_episodes: int = 500
-    """Training episodes over which ε falls linearly from eps_start to eps_end."""
+    """Training episodes over which ε moves linearly from eps_start to eps_end (usually down; a
+    flat or rising schedule is allowed)."""
     share_network: bool = True
     """One network per side shared by its agents (the paper); False gives each agent its own."""
     adam_eps: float = 1e-8

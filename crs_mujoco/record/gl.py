@@ -10,6 +10,7 @@ installs the first that creates a context as the class `mujoco.Renderer` uses.
 from __future__ import annotations
 
 import importlib
+import importlib.util
 import os
 import subprocess
 import sys
@@ -115,6 +116,25 @@ def _install(backend: str) -> None:
     mujoco.GLContext = context_cls
 
 
+LLVM_FIRST = ("triton",)
+"""Modules that carry an LLVM of their own and crash the process (a segfault while
+importing) when imported after Mesa's software renderer has loaded its LLVM: triton,
+which torch imports the first time an optimizer is made (`torch._dynamo`). Imported
+before it, both work."""
+
+
+def _load_llvm_users_first() -> None:
+    """Import each installed module of LLVM_FIRST before a Mesa context exists, so that a
+    process may render a frame and then train (make a torch optimizer)."""
+    for name in LLVM_FIRST:
+        if name in sys.modules or importlib.util.find_spec(name) is None:
+            continue
+        try:
+            importlib.import_module(name)
+        except Exception:  # noqa: BLE001 (a broken install: it would not load later either)
+            pass
+
+
 def select_gl_backend() -> str:
     """Choose the offscreen GL backend once per process and return its name.
 
@@ -128,6 +148,8 @@ def select_gl_backend() -> str:
     if _selected is not None:
         return _selected
     requested = os.environ.get("MUJOCO_GL", "").strip().lower()
+    if requested in ("", "egl", "osmesa"):  # Mesa's backends (llvmpipe) load its LLVM
+        _load_llvm_users_first()
     if requested:
         _install(requested)
         _selected = requested
