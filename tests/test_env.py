@@ -716,3 +716,15 @@ def test_pettingzoo_env_follows_invalid_moves(mode):
     _, _, _, _, infos = env.step(actions)
     expected = PURSUER_MOVES[bad] if mode == "execute" else np.zeros(2)
     np.testing.assert_array_equal(np.asarray(infos["pursuer_1"]["position"]) - before, expected)
+
+
+def test_step_before_reset_and_after_the_end_say_which():
+    """step() before any reset() said 'the episode has ended', of an episode never begun."""
+    env = PursuitEnv(EnvConfig(n_pursuers=1, boundary="wall", max_steps=1))
+    with pytest.raises(RuntimeError, match=r"no episode has begun: call reset\(\) before step\(\)"):
+        env.step({})
+    env.reset(seed=0)
+    env.step({a: 0 for a in env.agents})  # max_steps = 1: truncated
+    assert env.agents == []
+    with pytest.raises(RuntimeError, match=r"the episode has ended; call reset\(\)"):
+        env.step({})

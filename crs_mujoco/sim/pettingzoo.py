@@ -108,6 +108,8 @@ class PursuitEnv(ParallelEnv):
         self.core = BatchedPursuit(self.config, 1, autoreset=False)
         self.possible_agents = agent_names(self.config)
         self.agents: list[str] = []
+        self._started = False
+        """Whether reset() has begun an episode (step() before it says so)."""
         self._slot = {a: side_of(a) for a in self.possible_agents}
         """Each agent's (side, index)."""
         self._where = {a: (side.name, i) for a, (side, i) in self._slot.items()}
@@ -202,6 +204,7 @@ class PursuitEnv(ParallelEnv):
         """Start an episode; without a seed, the next episode of the current seed stream."""
         obs, info = self.core.reset(seed=seed)
         self.agents = list(self.possible_agents)
+        self._started = True
         return self._convert(obs, info, None, self.agents)
 
     def _action(self, actions: dict, agent: str, n: int) -> int:
@@ -223,7 +226,11 @@ class PursuitEnv(ParallelEnv):
     def step(self, actions: dict):
         """One control step; actions of agents that already left play are ignored."""
         if not self.agents:
-            raise RuntimeError("the episode has ended; call reset()")
+            raise RuntimeError(
+                "the episode has ended; call reset()"
+                if self._started
+                else "no episode has begun: call reset() before step()"
+            )
         slot = self._slot
         unknown = [a for a in actions if a not in slot]
         if unknown:
