@@ -192,6 +192,49 @@ def refuse_foreign_folder(out: Path, command: str) -> None:
             )
 
 
+PROVENANCE_KEYS = ("versions", "python", "git_revision")
+"""Keys of `provenance()`: they say what made a result, not which result it is."""
+
+
+def _first_difference(there: Any, here: Any, at: str = "") -> str | None:
+    """'key: A there, B here' for the first place two JSON values differ, else None."""
+    if isinstance(there, dict) and isinstance(here, dict):
+        for key in sorted(set(there) | set(here), key=str):
+            found = _first_difference(there.get(key), here.get(key), f"{at}.{key}" if at else key)
+            if found is not None:
+                return found
+        return None
+    if there != here:
+        return f"{at or 'the results'}: {there!r} there, {here!r} here"
+    return None
+
+
+def refuse_other_results(out: Path, command: str, identity: dict) -> None:
+    """Refuse to write `command`'s results (eval, rollout) into a folder that holds other
+    results: its config.json differs from `identity` (what this command will write there,
+    less provenance) and would be overwritten, with its episodes.csv and summary.json.
+    The same command again (the same identity) may write its same results again."""
+    path = Path(out) / "config.json"
+    if not path.is_file():
+        return
+    try:
+        saved = read_json(path)
+    except ValueError:
+        saved = None
+    if not isinstance(saved, dict):
+        raise ValueError(
+            f"--out {out} holds a config.json that is not a results description: {command} "
+            "would overwrite it; choose another --out"
+        )
+    there = {k: v for k, v in saved.items() if k not in PROVENANCE_KEYS}
+    found = _first_difference(there, json.loads(json.dumps(identity)))
+    if found is not None:
+        raise ValueError(
+            f"--out {out} holds other results ({found}): {command} would overwrite them; "
+            "choose another --out, or repeat that command's options"
+        )
+
+
 def _git_revision() -> str | None:
     try:
         return subprocess.run(

@@ -249,6 +249,35 @@ def test_a_command_out_into_another_commands_folder_is_refused(
     assert files_of(out) == before
 
 
+def test_eval_and_rollout_never_overwrite_other_results(trained, tmp_path):
+    """eval --out E with other options, or a rollout into E, overwrote E's config.json,
+    episodes.csv and summary.json without a word: the first results were lost.
+
+    Chosen behaviour: a folder holding other results (its config.json differs from what
+    the command would write, provenance aside) is refused, naming the first difference;
+    the same command again rewrites its same results."""
+    out = tmp_path / "eval"
+    evaluate = ["eval", "--run", trained, "--quiet", "--out", out]
+    assert main([*map(str, evaluate), "--pursuer-policy", "random"]) is not None
+    before = files_of(out)
+    message = error_of([*evaluate, "--pursuer-policy", "rule"])
+    assert_clear(
+        message, out, "pursuer_policy: 'random' there, 'rule' here", "choose another --out"
+    )
+    assert_clear(error_of([*ROLLOUT, "--out", out]), out, "would overwrite")
+    assert files_of(out) == before
+    main([*map(str, evaluate), "--pursuer-policy", "random"])  # the same eval again
+    assert files_of(out)["summary.json"] == before["summary.json"]
+    rolled = tmp_path / "rollout"
+    main([*ROLLOUT, "--out", str(rolled)])
+    main([*ROLLOUT, "--out", str(rolled)])  # the same rollout again
+    kept = files_of(rolled)
+    more = [*ROLLOUT, "--out", rolled]
+    more[more.index("--episodes") + 1] = "3"
+    assert_clear(error_of(more), rolled, "episodes: 2 there, 3 here")
+    assert files_of(rolled) == kept
+
+
 @pytest.mark.parametrize("damage", ["empty", "truncated"])
 def test_a_damaged_sweep_row_is_trained_again(damage, swept, grid, tmp_path, capsys):
     """A damaged sweep row (empty or truncated file) counted as done and was never retrained."""

@@ -18,6 +18,7 @@ from crs_mujoco.files import (
     provenance,
     read_json,
     refuse_foreign_folder,
+    refuse_other_results,
     refuse_training_run,
     writable_folder,
     write_csv,
@@ -48,6 +49,16 @@ def cmd_rollout(args: argparse.Namespace) -> Path | None:
         config = EnvConfig.from_dict(fields)
         pursuer = fixed_policy(args.pursuer_policy, "pursuer")
         evader = fixed_policy(args.evader_policy, "evader")
+        identity = {
+            "config": config.to_dict(),
+            "seed": args.seed,
+            "pursuer_policy": args.pursuer_policy,
+            "evader_policy": args.evader_policy,
+            "episodes": args.episodes,
+            "num_envs": envs_used(args.num_envs, args.episodes),
+        }
+        if args.out is not None:
+            refuse_other_results(Path(args.out), "rollout", identity)
         records, summary = play(
             config,
             pursuer,
@@ -68,16 +79,7 @@ def cmd_rollout(args: argparse.Namespace) -> Path | None:
     if args.out is None:
         return None
     out = Path(args.out)
-    meta = {
-        "config": config.to_dict(),
-        "seed": args.seed,
-        "pursuer_policy": args.pursuer_policy,
-        "evader_policy": args.evader_policy,
-        "episodes": args.episodes,
-        "num_envs": envs_used(args.num_envs, args.episodes),
-        **provenance(),
-    }
-    write_json(out / "config.json", meta)
+    write_json(out / "config.json", {**identity, **provenance()})
     write_csv(out / "episodes.csv", records)
     write_json(out / "summary.json", summary)
     print(f"wrote {out}/config.json, episodes.csv, summary.json")

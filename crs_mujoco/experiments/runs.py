@@ -19,7 +19,13 @@ from tqdm.auto import tqdm
 
 from crs_mujoco.experiments import checkpoints
 from crs_mujoco.experiments.progress import EpisodeCsv, TensorBoardLog
-from crs_mujoco.files import read_json, refuse_training_run, write_csv, write_json
+from crs_mujoco.files import (
+    read_json,
+    refuse_other_results,
+    refuse_training_run,
+    write_csv,
+    write_json,
+)
 from crs_mujoco.game.config import EnvConfig
 from crs_mujoco.learn.crossplay import crossplay
 from crs_mujoco.learn.run import RunConfig
@@ -285,8 +291,10 @@ def evaluate(
         except ValueError as err:
             raise ValueError(f"{policy_path}: its {side} {err}") from None
     out = Path(out) if out is not None else run_dir / f"eval-{p}-vs-{e}"
+    identity = {"run": run.to_dict(), "source": str(run_dir)}
     if save:
         refuse_training_run(out, "eval")
+        refuse_other_results(out, "eval", identity)
     logger = _logger(
         out / "logs", log, log_layout, {"run_dir": str(run_dir), "run": run.to_dict()}, provenance
     )
@@ -307,7 +315,7 @@ def evaluate(
     summary = trainer.summary("test")
     if not save:
         return summary, out
-    write_json(out / "config.json", {"run": run.to_dict(), "source": str(run_dir), **provenance})
+    write_json(out / "config.json", {**identity, **provenance})
     write_csv(out / "episodes.csv", trainer.records)
     write_json(out / "summary.json", summary)
     return summary, out
