@@ -26,6 +26,7 @@ def load(name: str):
         "sweep_throughput",
         "physics_layout",
         "render_throughput",
+        "update_tiling",
     ],
 )
 def test_benchmark_scripts_are_importable(name):
@@ -42,6 +43,11 @@ def test_benchmark_options_parse(capsys):
     args = load("sweep_throughput").parse_args(["--seeds", "3", "--max-runs", "100"])
     assert (args.seeds, args.max_runs) == (3, 100)
     assert load("sweep_throughput").parse_args([]).max_runs == 220  # the sweep's default
+    assert load("update_tiling").parse_args(["--tiles", "1,5"]).tile_counts == [1, 5]
+    for bad in (["--tiles", "3"], ["--tiles", "a"], ["--rounds", "0"]):
+        with pytest.raises(SystemExit):
+            load("update_tiling").parse_args(bad)
+        assert bad[0] in capsys.readouterr().err
     for bad in (
         ["--end-to-end", "4"],
         ["--end-to-end", "4,0"],
