@@ -614,3 +614,22 @@ def test_a_checkpoint_without_log_state_still_resumes_and_the_index_is_repaired(
     assert files[dropped["file"]] == dropped
     on_disk = {str(p.relative_to(out / "logs")) for p in (out / "logs").rglob("*.mcap")}
     assert set(files) == on_disk
+
+
+@pytest.mark.parametrize(
+    ("option", "item"),
+    [
+        (["--seeds", "2"], "run.seeds=[3,4]"),
+        (["--episodes", "5"], "train_episodes=10"),
+        (["--pursuer-policy", "rule"], "run.pursuer_policy=random"),
+    ],
+)
+def test_train_refuses_an_option_and_a_set_item_that_disagree(option, item, tmp_path):
+    """`train --seeds 2 --set run.seeds=[3,4]` trained seeds 0-1 without a word: the
+    option silently beat the --set item."""
+    out = tmp_path / "run"
+    with pytest.raises(SystemExit) as stop:
+        main(["train", *option, "--set", item, "--out", str(out)])
+    message = str(stop.value.code)
+    assert message.startswith("error: ") and option[0] in message and item in message
+    assert "give one of them" in message and not out.exists()

@@ -530,3 +530,18 @@ def test_a_chunk_another_process_ended_while_this_one_waited_is_not_trained_agai
     for c, seed in first.members:  # the other process's rows, untouched
         name = sweep.row_name(c.cell_id, seed)
         assert (out / "rows" / name).read_bytes() == (finished / "rows" / name).read_bytes()
+
+
+def test_an_option_and_a_set_item_that_disagree_are_refused_and_set_beats_quick():
+    """`--episodes 5 --set train_episodes=10` trained 5 without a word; `--set run.seeds=[3]`
+    was dropped for seeds 0..S-1; `--quick --set train_episodes=6` trained --quick's 4."""
+    with pytest.raises(ValueError, match=r"--set run\.seeds=\[3\]: a sweep's seeds .* --seeds"):
+        grid.expand(["delay"], "walled-paper", overrides=["run.seeds=[3]"])
+    with pytest.raises(ValueError, match=r"--episodes 5 and --set train_episodes=10 set run\."):
+        grid.expand(["delay"], "walled-paper", overrides=["train_episodes=10"], train_episodes=5)
+    same = grid.expand(["delay"], "walled-paper", overrides=["train_episodes=5"], train_episodes=5)
+    assert {c.run.train_episodes for c in same} == {5}
+    quick = grid.expand(["delay"], "walled-paper", quick=True, overrides=["train_episodes=6"])
+    assert {(c.run.train_episodes, c.run.test_episodes) for c in quick} == {
+        (6, grid.QUICK["test_episodes"])
+    }

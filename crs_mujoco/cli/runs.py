@@ -88,23 +88,32 @@ def cmd_rollout(args: argparse.Namespace) -> Path | None:
 
 def _run_sections(args: argparse.Namespace) -> dict:
     sections = presets.load_preset(args.preset)
+    given = {}  # run field -> the --set item that set it
     for item in args.set:
-        presets.apply_override(sections, item)
+        section, name = presets.apply_override(sections, item)
+        if section == "run":
+            given[name] = item
     run = sections["run"]
-    if args.episodes is not None:
-        run["train_episodes"] = args.episodes
-    if args.test_episodes is not None:
-        run["test_episodes"] = args.test_episodes
-    if args.seeds is not None:
-        if args.seeds < 1:
-            raise ValueError(f"--seeds={args.seeds} must be >= 1")
-        run["seeds"] = list(range(args.seeds))
-    for side in ("pursuer", "evader"):
-        policy = getattr(args, f"{side}_policy")
-        if policy is not None:
-            run[f"{side}_policy"] = policy
-    if args.device is not None:
-        run["device"] = args.device
+    if args.seeds is not None and args.seeds < 1:
+        raise ValueError(f"--seeds={args.seeds} must be >= 1")
+    options = {
+        "train_episodes": ("--episodes", args.episodes),
+        "test_episodes": ("--test-episodes", args.test_episodes),
+        "seeds": ("--seeds", None if args.seeds is None else list(range(args.seeds))),
+        "pursuer_policy": ("--pursuer-policy", args.pursuer_policy),
+        "evader_policy": ("--evader-policy", args.evader_policy),
+        "device": ("--device", args.device),
+    }
+    for name, (option, value) in options.items():
+        if value is None:
+            continue
+        if name in given and run[name] != value:  # which one was meant cannot be told
+            shown = args.seeds if name == "seeds" else value
+            raise ValueError(
+                f"{option} {shown} and --set {given[name]} set run.{name} to different "
+                "values: give one of them"
+            )
+        run[name] = value
     return sections
 
 

@@ -246,6 +246,24 @@ def expand(
         names.extend(ALL_PRESETS if name == "all" else [name])
     if not names:
         raise ValueError("no preset given")
+    set_run = {}  # run fields --set gives -> the item
+    for item in overrides:
+        section, field_name = preset_files.owner(item.split("=", 1)[0].strip())
+        if section == "run":
+            set_run[field_name] = item
+    if "seeds" in set_run:
+        raise ValueError(f"--set {set_run['seeds']}: a sweep's seeds are 0..S-1 of --seeds S")
+    for field_name, option, value in (
+        ("train_episodes", "--episodes", train_episodes),
+        ("test_episodes", "--test-episodes", test_episodes),
+    ):
+        if value is not None and field_name in set_run:
+            _, _, given = preset_files.parse_override(set_run[field_name])
+            if given != value:
+                raise ValueError(
+                    f"{option} {value} and --set {set_run[field_name]} set run.{field_name} "
+                    "to different values: give one of them"
+                )
     cells: dict[str, Cell] = {}
     for name in names:
         grid, base = load_sweep_preset(name)
@@ -268,8 +286,8 @@ def expand(
                 if any(sec_field in _assignments(axis, v) for v in values):
                     raise ValueError(f"--set {key}: preset {name} varies it (axis {axis!r})")
         run = base["run"]
-        if quick:
-            run.update(QUICK)
+        if quick:  # its episode counts, where --set gives none (as for its dqn fields)
+            run.update({k: v for k, v in QUICK.items() if k not in set_run})
             base["dqn"] = {**QUICK_DQN, **base["dqn"]}
         if train_episodes is not None:
             run["train_episodes"] = train_episodes
