@@ -168,6 +168,27 @@ def _x_of(experiment: str, row: dict):
     return value
 
 
+def _one_cell_a_point(pts) -> None:
+    """Refuse rows in which two cells are one point of a figure (the same experiment,
+    setting, scenario, team and x): cells of two protocols, or of other knobs, would be
+    drawn and judged as one curve with that x twice."""
+    from crs_mujoco.files import first_difference
+
+    seen: dict[tuple, Point] = {}
+    for p in pts:
+        key = (p.experiment, p.setting, p.scenario, p.n_pursuers, p.n_evaders, x_key(p.x))
+        other = seen.setdefault(key, p)
+        if other is p:
+            continue
+        labels = (f"in {other.cell_id}", f"in {p.cell_id}")
+        differ = first_difference(other.rows[0]["run"], p.rows[0]["run"], "run", labels)
+        raise ValueError(
+            f"two cells ({other.cell_id}, {p.cell_id}) are one point of the {p.experiment} "
+            f"figure ({p.setting}, scenario {p.scenario}, {p.n_pursuers}P/{p.n_evaders}E, "
+            f"x = {p.x}): they differ in {differ}; analyse their rows apart (one --out each)"
+        )
+
+
 def points(rows: Sequence[dict]) -> list[Point]:
     """One Point per (experiment, cell), its rows sorted by seed."""
     out: dict[tuple[str, str], Point] = {}
@@ -188,6 +209,7 @@ def points(rows: Sequence[dict]) -> list[Point]:
             out[key].rows.append(row)
     for p in out.values():
         p.rows.sort(key=lambda r: r["seed"])
+    _one_cell_a_point(out.values())
     return sorted(
         out.values(),
         key=lambda p: (p.experiment, p.setting, p.scenario, p.n_evaders, p.n_pursuers, x_key(p.x)),

@@ -196,16 +196,20 @@ PROVENANCE_KEYS = ("versions", "python", "git_revision")
 """Keys of `provenance()`: they say what made a result, not which result it is."""
 
 
-def _first_difference(there: Any, here: Any, at: str = "") -> str | None:
-    """'key: A there, B here' for the first place two JSON values differ, else None."""
+def first_difference(
+    there: Any, here: Any, at: str = "", labels: tuple[str, str] = ("there", "here")
+) -> str | None:
+    """'key: A there, B here' for the first place two JSON values differ, else None
+    (`labels` name the two sides)."""
     if isinstance(there, dict) and isinstance(here, dict):
         for key in sorted(set(there) | set(here), key=str):
-            found = _first_difference(there.get(key), here.get(key), f"{at}.{key}" if at else key)
+            inner = f"{at}.{key}" if at else key
+            found = first_difference(there.get(key), here.get(key), inner, labels)
             if found is not None:
                 return found
         return None
     if there != here:
-        return f"{at or 'the results'}: {there!r} there, {here!r} here"
+        return f"{at or 'the results'}: {there!r} {labels[0]}, {here!r} {labels[1]}"
     return None
 
 
@@ -227,7 +231,7 @@ def refuse_other_results(out: Path, command: str, identity: dict) -> None:
             "would overwrite it; choose another --out"
         )
     there = {k: v for k, v in saved.items() if k not in PROVENANCE_KEYS}
-    found = _first_difference(there, json.loads(json.dumps(identity)))
+    found = first_difference(there, json.loads(json.dumps(identity)))
     if found is not None:
         raise ValueError(
             f"--out {out} holds other results ({found}): {command} would overwrite them; "

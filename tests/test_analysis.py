@@ -599,3 +599,16 @@ def test_analyze_draws_and_judges_the_section_6_experiments(tmp_path):
     figures = {p.name for p in (tmp_path / "out" / "figures").iterdir()}
     for stem in ("loss_physical", "jitter_physical", "mixed_team_physical"):
         assert f"{stem}.png" in figures
+
+
+def test_two_cells_at_one_point_of_a_figure_are_refused_naming_what_differs():
+    """Rows of one cell at two protocols (80 + 50 and 1000 + 500), analysed together,
+    were drawn and judged as one curve holding each tau twice."""
+    import copy
+
+    rows = synthetic_sweep()
+    other = copy.deepcopy(rows[0])
+    other["cell_id"] = "another-protocol"
+    other["run"]["train_episodes"] = 1000  # the synthetic rows leave it out
+    with pytest.raises(ValueError, match=r"one point of the .* figure .*run\.train_episodes"):
+        aggregate.points([*rows, other])
