@@ -156,18 +156,6 @@ TRAINING_FILES = ("checkpoint.pt", "policy.pt")
 """The files that make a folder a training run's."""
 
 
-def refuse_training_run(out: Path, command: str) -> None:
-    """Refuse to write the results of `command` (eval, rollout) into a training run's
-    folder, whose config.json, episodes.csv and summary.json they would overwrite."""
-    out = Path(out)
-    held = [name for name in TRAINING_FILES if (out / name).is_file()]
-    if held:
-        raise ValueError(
-            f"--out {out} holds a training run ({held[0]}): {command} would overwrite its "
-            "config.json, episodes.csv and summary.json; choose another --out"
-        )
-
-
 FOLDER_KINDS = {
     "train": ("a training run", TRAINING_FILES),
     "sweep": ("a sweep", ("grid.json",)),
@@ -188,7 +176,7 @@ def refuse_foreign_folder(out: Path, command: str) -> None:
             how = "python -m analysis" if maker == "analysis" else f"crs-mujoco {maker}"
             raise ValueError(
                 f"--out {out} holds {kind} ({held[0]}, written by {how}): {command} would "
-                "mix its results into that folder; choose another --out"
+                "mix its results with that folder's or overwrite them; choose another --out"
             )
 
 

@@ -176,8 +176,6 @@ def cmd_render(args: argparse.Namespace) -> int:
     except (TypeError, ValueError) as err:
         raise SystemExit(f"error: {err}") from None
     traces = sorted(recorder.pop_finished(), key=lambda tr: tr.episode)
-    if not traces:
-        raise SystemExit(f"error: run index {run} played no episode (the run has fewer runs?)")
     print(f"played {len(traces)} test episode(s) of run {run} from {args.run}: {outcomes(traces)}")
     _video(traces, Path(args.out), args)
     return 0

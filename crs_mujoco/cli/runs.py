@@ -19,7 +19,6 @@ from crs_mujoco.files import (
     read_json,
     refuse_foreign_folder,
     refuse_other_results,
-    refuse_training_run,
     writable_folder,
     write_csv,
     write_json,
@@ -40,7 +39,6 @@ def cmd_rollout(args: argparse.Namespace) -> Path | None:
     try:
         if args.out is not None:
             writable_folder(args.out)
-            refuse_training_run(Path(args.out), "rollout")
             refuse_foreign_folder(Path(args.out), "rollout")
         fields = {}
         for item in args.set:
@@ -88,32 +86,22 @@ def cmd_rollout(args: argparse.Namespace) -> Path | None:
 
 def _run_sections(args: argparse.Namespace) -> dict:
     sections = presets.load_preset(args.preset)
-    given = {}  # run field -> the --set item that set it
     for item in args.set:
-        section, name = presets.apply_override(sections, item)
-        if section == "run":
-            given[name] = item
-    run = sections["run"]
+        presets.apply_override(sections, item)
     if args.seeds is not None and args.seeds < 1:
         raise ValueError(f"--seeds={args.seeds} must be >= 1")
     options = {
-        "train_episodes": ("--episodes", args.episodes),
-        "test_episodes": ("--test-episodes", args.test_episodes),
-        "seeds": ("--seeds", None if args.seeds is None else list(range(args.seeds))),
-        "pursuer_policy": ("--pursuer-policy", args.pursuer_policy),
-        "evader_policy": ("--evader-policy", args.evader_policy),
-        "device": ("--device", args.device),
+        "train_episodes": ("--episodes", args.episodes, args.episodes),
+        "test_episodes": ("--test-episodes", args.test_episodes, args.test_episodes),
+        "seeds": ("--seeds", None if args.seeds is None else list(range(args.seeds)), args.seeds),
+        "pursuer_policy": ("--pursuer-policy", args.pursuer_policy, args.pursuer_policy),
+        "evader_policy": ("--evader-policy", args.evader_policy, args.evader_policy),
+        "device": ("--device", args.device, args.device),
     }
-    for name, (option, value) in options.items():
-        if value is None:
-            continue
-        if name in given and run[name] != value:  # which one was meant cannot be told
-            shown = args.seeds if name == "seeds" else value
-            raise ValueError(
-                f"{option} {shown} and --set {given[name]} set run.{name} to different "
-                "values: give one of them"
-            )
-        run[name] = value
+    presets.refuse_option_against_set(presets.run_items(args.set), options)
+    for name, (_, value, _) in options.items():
+        if value is not None:
+            sections["run"][name] = value
     return sections
 
 
@@ -186,7 +174,6 @@ def cmd_eval(args: argparse.Namespace) -> Path:
     try:
         if args.out is not None:
             writable_folder(args.out)
-            refuse_foreign_folder(Path(args.out), "eval")
         summary, out = evaluate(
             Path(args.run),
             args.episodes,

@@ -246,24 +246,16 @@ def expand(
         names.extend(ALL_PRESETS if name == "all" else [name])
     if not names:
         raise ValueError("no preset given")
-    set_run = {}  # run fields --set gives -> the item
-    for item in overrides:
-        section, field_name = preset_files.owner(item.split("=", 1)[0].strip())
-        if section == "run":
-            set_run[field_name] = item
+    set_run = preset_files.run_items(overrides)
     if "seeds" in set_run:
         raise ValueError(f"--set {set_run['seeds']}: a sweep's seeds are 0..S-1 of --seeds S")
-    for field_name, option, value in (
-        ("train_episodes", "--episodes", train_episodes),
-        ("test_episodes", "--test-episodes", test_episodes),
-    ):
-        if value is not None and field_name in set_run:
-            _, _, given = preset_files.parse_override(set_run[field_name])
-            if given != value:
-                raise ValueError(
-                    f"{option} {value} and --set {set_run[field_name]} set run.{field_name} "
-                    "to different values: give one of them"
-                )
+    preset_files.refuse_option_against_set(
+        set_run,
+        {
+            "train_episodes": ("--episodes", train_episodes, train_episodes),
+            "test_episodes": ("--test-episodes", test_episodes, test_episodes),
+        },
+    )
     cells: dict[str, Cell] = {}
     for name in names:
         grid, base = load_sweep_preset(name)

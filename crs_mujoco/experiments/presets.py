@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import tomllib
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -131,6 +132,30 @@ def parse_override(item: str, sections: tuple[str, ...] = tuple(SECTIONS)) -> tu
     except json.JSONDecodeError:
         value = raw
     return section, name, value
+
+
+def run_items(items: Sequence[str]) -> dict[str, str]:
+    """The run fields `--set` items give -> the (last) item giving each."""
+    given = {}
+    for item in items:
+        if "=" in item:  # else apply_override says what is wrong with it
+            section, name = owner(item.split("=", 1)[0].strip())
+            if section == "run":
+                given[name] = item
+    return given
+
+
+def refuse_option_against_set(given: dict[str, str], options: dict[str, tuple]) -> None:
+    """Refuse an option and a `--set` item that give one run field different values
+    (`--episodes 5` and `--set train_episodes=10`): which was meant cannot be told.
+    `given`: `run_items`; `options`: run field -> (option, the value it sets or None when
+    not given, the option's value as written)."""
+    for name, (option, value, shown) in options.items():
+        if value is not None and name in given and parse_override(given[name])[2] != value:
+            raise ValueError(
+                f"{option} {shown} and --set {given[name]} set run.{name} to different "
+                "values: give one of them"
+            )
 
 
 def apply_override(sections: Sections, item: str) -> tuple[str, str]:

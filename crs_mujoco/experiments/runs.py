@@ -21,8 +21,8 @@ from crs_mujoco.experiments import checkpoints
 from crs_mujoco.experiments.progress import EpisodeCsv, TensorBoardLog
 from crs_mujoco.files import (
     read_json,
+    refuse_foreign_folder,
     refuse_other_results,
-    refuse_training_run,
     write_csv,
     write_json,
 )
@@ -293,7 +293,7 @@ def evaluate(
     out = Path(out) if out is not None else run_dir / f"eval-{p}-vs-{e}"
     identity = {"run": run.to_dict(), "source": str(run_dir)}
     if save:
-        refuse_training_run(out, "eval")
+        refuse_foreign_folder(out, "eval")
         refuse_other_results(out, "eval", identity)
     logger = _logger(
         out / "logs", log, log_layout, {"run_dir": str(run_dir), "run": run.to_dict()}, provenance
