@@ -3,6 +3,13 @@
 Also the checks every command makes on its paths before doing any work: an output
 folder or file that cannot be written (`writable_folder`, `writable_file`) and a JSON
 file that cannot be read (`read_json`) are a `ValueError` naming the path and why.
+
+Every file is written to a temporary beside it and renamed into place when complete
+(`atomic_write`; the MCAP logs and the videos do the same through `make_temporary`). A
+temporary is named `.NAME.PID@HOST.XXXXXXXX.tmp`: the process and machine writing it, so
+that one a killed process left behind is told from one still being written and removed
+by the next command that writes into its folder (`remove_stale_temporaries`). A write
+that fails (a full disk, `File too large`) is an OSError naming the file.
 """
 
 from __future__ import annotations
@@ -13,6 +20,8 @@ import json
 import math
 import os
 import platform
+import re
+import socket
 import subprocess
 import tempfile
 from pathlib import Path
@@ -22,21 +31,149 @@ _UMASK = os.umask(0)
 os.umask(_UMASK)
 
 
-def atomic_write(path: Path, write) -> None:
-    """Call write(binary_file) on a temporary file beside `path`, then rename it into place,
-    so that a killed process never leaves a half-written file."""
+TEMPORARY_NAME = re.compile(
+    r"^\.(?P<name>.*)\.(?P<pid>[0-9]+)@(?P<host>[A-Za-z0-9_-]+)\.[a-z0-9_]+\.tmp$"
+)
+"""A temporary's name (`make_temporary`): `.NAME.PID@HOST.XXXXXXXX.tmp`."""
+_NAME_CHARS = 100
+"""At most this many characters of the target's name go into its temporary's name (the
+name is for people; the pid and host tell whose it is), so a long name still fits."""
+_PID_REUSE_SLACK_S = 2.0
+"""Seconds of clock granularity allowed when comparing a process's start with a file's
+modification time (the kernel's boot time is whole seconds)."""
+
+
+def _host() -> str:
+    return re.sub(r"[^A-Za-z0-9_-]", "-", socket.gethostname()) or "localhost"
+
+
+_TIDIED: set[Path] = set()
+"""Folders this process has removed stale temporaries from (once is enough: a later
+stale one is the next process's to remove)."""
+
+
+def make_temporary(path: Path) -> tuple[int, Path]:
+    """Create an empty temporary file beside `path`, to be renamed onto it when complete:
+    (an open file descriptor, its path). Its name, `.NAME.PID@HOST.XXXXXXXX.tmp`, says
+    which process on which machine writes it. The first call of a process for a folder
+    also removes the temporaries that killed processes left there
+    (`remove_stale_temporaries`)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
+    folder = path.parent.resolve()
+    if folder not in _TIDIED:
+        remove_stale_temporaries(folder)
+        _TIDIED.add(folder)
+    prefix = f".{path.name[:_NAME_CHARS]}.{os.getpid()}@{_host()}."
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=prefix, suffix=".tmp")
+    return fd, Path(tmp)
+
+
+def remove_stale_temporaries(folder: Path) -> list[Path]:
+    """Remove from `folder` (not its subfolders) the temporaries (`make_temporary`'s
+    `.NAME.PID@HOST.XXXXXXXX.tmp`) whose writer is gone: a process killed before it
+    could rename or remove its temporary. Returns the paths removed.
+
+    A temporary is stale when it was made on this machine (HOST; a folder shared over a
+    network may hold another machine's, which are never touched) and no live process
+    has its PID, or the process that has it now started after the temporary was last
+    written (the pid was reused). A temporary of a live process, this one included, is
+    never removed. Files of other names (a temporary of an older version, which names
+    no process) are left alone. Call it where a command starts writing into a folder;
+    `atomic_write`, the MCAP logs and the videos call it (once per folder and process)
+    through `make_temporary`. A missing folder holds nothing to remove.
+    """
+    folder = Path(folder)
     try:
-        with os.fdopen(fd, "wb") as f:
-            write(f)
+        names = os.listdir(folder)
+    except (FileNotFoundError, NotADirectoryError):
+        return []
+    host = _host()
+    removed = []
+    for name in names:
+        match = TEMPORARY_NAME.match(name)
+        if match is None or match["host"] != host:
+            continue
+        path = folder / name
+        try:
+            written = path.stat().st_mtime
+        except FileNotFoundError:  # its writer renamed or removed it meanwhile
+            continue
+        if _process_alive_since(int(match["pid"]), written):
+            continue
+        try:
+            path.unlink()
+        except FileNotFoundError:  # another process removed it first
+            continue
+        removed.append(path)
+    return removed
+
+
+def _process_alive_since(pid: int, time_s: float) -> bool:
+    """Whether a live process with `pid` exists that started no later than `time_s` (a
+    Unix time), so that it may be the one that wrote a file at that time."""
+    if pid == 0:
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's live process
+        pass
+    except OverflowError:  # not a pid at all
+        return False
+    started = _process_start_s(pid)
+    if started is None:  # no /proc to say more: the pid is live, assume it is the writer
+        return True
+    if started == "zombie":
+        return False
+    return started <= time_s + _PID_REUSE_SLACK_S
+
+
+def _process_start_s(pid: int) -> float | str | None:
+    """The Unix time a live process started, "zombie" for one that has ended but not been
+    reaped, None where /proc cannot say (not Linux)."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+        boot = next(
+            float(line.split()[1])
+            for line in Path("/proc/stat").read_text().splitlines()
+            if line.startswith("btime ")
+        )
+    except (OSError, StopIteration, ValueError):
+        return None
+    fields = stat[stat.rindex(")") + 2 :].split()  # after "pid (comm) "; comm may hold spaces
+    if fields[0] in ("Z", "X"):
+        return "zombie"
+    return boot + int(fields[19]) / os.sysconf("SC_CLK_TCK")
+
+
+def atomic_write(path: Path, write) -> None:
+    """Call write(binary_file) on a temporary file beside `path` (`make_temporary`), then
+    rename it into place, so that a killed process never leaves a half-written file. A
+    write that fails leaves the old file as it was and raises an OSError naming `path`
+    (a full disk, `File too large`)."""
+    path = Path(path)
+    fd, tmp = make_temporary(path)
+    try:
+        try:
+            with os.fdopen(fd, "wb") as f:
+                write(f)
+        except OSError as err:
+            raise named(err, path) from None
         os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; give the usual permissions
         os.replace(tmp, path)
     except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+        tmp.unlink(missing_ok=True)
         raise
+
+
+def named(err: OSError, path: Path) -> OSError:
+    """`err` naming `path`, when it names no file (a write to an open file, such as one
+    the `File too large` limit or a full disk stopped, names none)."""
+    if err.filename is not None:
+        return err
+    return type(err)(err.errno, err.strerror or str(err) or type(err).__name__, str(path))
 
 
 def finite(data: Any) -> Any:

@@ -1,11 +1,16 @@
-"""Writing episodes into one MCAP file (`LogWriter`), atomically."""
+"""Writing episodes into one MCAP file (`LogWriter`), atomically.
+
+The file is written to a temporary beside it (`crs_mujoco.files.make_temporary`, which
+also removes the temporaries killed writers left in that folder) and renamed into place
+on `close()`; a write that fails (a full disk, `File too large`) is an OSError naming the
+log file, and leaves no temporary.
+"""
 
 from __future__ import annotations
 
 import functools
 import json
 import os
-import tempfile
 from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
@@ -17,6 +22,7 @@ from mcap.writer import CompressionType
 from mcap.writer import Writer as McapWriter
 from mcap_protobuf.schema import register_schema
 
+from crs_mujoco.files import make_temporary, named
 from crs_mujoco.game.config import EnvConfig
 from crs_mujoco.record.mcap import layout
 from crs_mujoco.record.mcap.scene import scene_update, stamp, trail_points, transforms
@@ -63,7 +69,9 @@ class LogWriter:
     """Writes episodes into one MCAP file; the file appears (atomically) on `close()`.
 
     `labels` describe the whole file (run folder, phase, policies); `provenance` is
-    `records.provenance()`; `trail` is the number of past positions drawn per agent.
+    `crs_mujoco.files.provenance()`; `trail` is the number of past positions drawn per
+    agent. A failed write raises an OSError naming `path`; the caller then `abort()`s
+    (the context manager does).
     """
 
     def __init__(
@@ -78,15 +86,16 @@ class LogWriter:
         self.labels = dict(labels or {})
         self.provenance = dict(provenance or {})
         self.trail = trail
-        fd, tmp = tempfile.mkstemp(
-            dir=self.path.parent, prefix=f".{self.path.name}.", suffix=".tmp"
-        )
-        self._tmp = Path(tmp)
+        fd, self._tmp = make_temporary(self.path)
         self._file = os.fdopen(fd, "wb")
-        self._writer = McapWriter(
-            self._file, chunk_size=CHUNK_BYTES, compression=CompressionType.ZSTD
-        )
-        self._writer.start(profile="", library="crs_mujoco")
+        try:
+            self._writer = McapWriter(
+                self._file, chunk_size=CHUNK_BYTES, compression=CompressionType.ZSTD
+            )
+            self._writer.start(profile="", library="crs_mujoco")
+        except OSError as err:
+            self.abort()
+            raise named(err, self.path) from None
         self._channels: dict[str, int] = {}
         self._sequence: dict[str, int] = {}
         self._shape: tuple[int, int] | None = None
@@ -134,6 +143,12 @@ class LogWriter:
 
     def add(self, trace: EpisodeTrace) -> None:
         """Append one recorded episode (finished, or cut short: it is logged as it is)."""
+        try:
+            self._add(trace)
+        except OSError as err:
+            raise named(err, self.path) from None
+
+    def _add(self, trace: EpisodeTrace) -> None:
         if not trace.frames:
             raise ValueError("an episode trace without frames cannot be logged")
         self._register(trace.config)
@@ -172,6 +187,12 @@ class LogWriter:
     def close(self) -> Path:
         """Finish the file (metadata, attachments, the Foxglove layout of its first
         config's arena and teams, summary) and move it into place."""
+        try:
+            return self._close()
+        except OSError as err:
+            raise named(err, self.path) from None
+
+    def _close(self) -> Path:
         w = self._writer
         w.add_metadata(
             LOG_META,
