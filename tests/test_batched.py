@@ -507,3 +507,46 @@ def test_stepping_after_done_without_autoreset_raises():
     env.reset(seed=[0, 1])
     assert (env.state.t == 0).all()
     env.step(np.full((2, 2), 8), np.full((2, 1), 8))
+
+
+# -- no NaN ----------------------------------------------------------------------------
+
+
+def _leaves(tree):
+    """The arrays of a (nested) info dict or Observation."""
+    if isinstance(tree, dict):
+        for value in tree.values():
+            yield from _leaves(value)
+    elif isinstance(tree, tuple):
+        for value in tree:
+            yield from _leaves(value)
+    elif tree is not None:
+        yield np.asarray(tree)
+
+
+@pytest.mark.parametrize(
+    "config",
+    [
+        EnvConfig(arena_size=(30, 30), n_pursuers=3, n_evaders=2, scenario=2, max_steps=30),
+        EnvConfig(packet_loss=0.5, max_report_age=4, tau_dist="geometric", rc=[10, 4]),
+        EnvConfig(dynamics="physical", obstacles="random:4", boundary="wall", max_steps=30),
+    ],
+    ids=["grid-scenario2", "lossy-heterogeneous", "physical-obstacles"],
+)
+def test_observations_and_infos_hold_no_nan(config):
+    """A missing evader's perceived position is the pursuer's own (as in the observation
+    and the PettingZoo env's `sensor_position`); nothing the env returns is NaN."""
+    env = BatchedPursuit(config, 3)
+    obs, info = env.reset(seed=4)
+    rng = np.random.default_rng(0)
+    missing = 0
+    for _ in range(60):
+        for leaf in (*_leaves(info), *_leaves(obs)):
+            assert not (leaf.dtype.kind == "f" and np.isnan(leaf).any())
+        gone = info["regime"] == core.MISSING
+        missing += np.count_nonzero(gone)
+        own = np.broadcast_to(info["pursuer_pos"][:, :, None], info["perceived_pos"].shape)
+        np.testing.assert_array_equal(info["perceived_pos"][gone], own[gone])
+        out = env.step(*random_moves(obs, rng))
+        obs, info = out.obs, out.info
+    assert missing

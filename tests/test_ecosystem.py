@@ -9,7 +9,6 @@ that is not the env's current one fails the test.
 
 from __future__ import annotations
 
-import importlib
 import subprocess
 import sys
 import warnings
@@ -23,7 +22,6 @@ from pettingzoo import AECEnv
 from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test, seed_test
 from pettingzoo.utils.conversions import parallel_to_aec_wrapper
 from pettingzoo.utils.wrappers import AssertOutOfBoundsWrapper, OrderEnforcingWrapper
-from test_env import nan_aware_equivalence
 from torchrl.envs.libs.pettingzoo import PettingZooWrapper
 from torchrl.envs.utils import check_env_specs
 
@@ -51,13 +49,6 @@ class errors_but_heterogeneity(warnings.catch_warnings):
         for message in HETEROGENEOUS_AGENTS:
             warnings.filterwarnings("ignore", message=message)
         return out
-
-
-@pytest.fixture
-def nan_equal_seed_test(monkeypatch):
-    """NaN equals NaN in PettingZoo's seed tests (see tests/test_env.py)."""
-    module = importlib.import_module("pettingzoo.test.seed_test")
-    monkeypatch.setattr(module, "data_equivalence", nan_aware_equivalence)
 
 
 def pick(mask, rng) -> int:
@@ -151,7 +142,7 @@ def test_pettingzoo_parallel_api_test_on_the_parallel_env(mask_in):
 
 
 @pytest.mark.parametrize("mask_in", MASK_IN)
-def test_pettingzoo_seed_tests_on_the_constructors(mask_in, nan_equal_seed_test):
+def test_pettingzoo_seed_tests_on_the_constructors(mask_in):
     """parallel_seed_test samples moves without the masks: there, forbidden ones hover."""
     hovering = GAME | {"invalid_moves": "hover", "mask_in": mask_in}
     with warnings.catch_warnings():
@@ -215,8 +206,10 @@ def test_torchrl_rollout_with_masked_random_moves(done_on_any):
     regime = info["sensor_regime"][live]
     assert set(regime.unique().tolist()) <= set(range(len(REGIMES)))
     missing = regime == MISSING
-    assert missing.any() and torch.isnan(info["sensor_position"][live][missing]).all()
-    assert not torch.isnan(info["sensor_position"][live][~missing]).any()
+    sensed = info["sensor_position"][live]  # (M, NE, 2)
+    own = info["position"][live][:, None].expand_as(sensed)
+    assert missing.any() and not torch.isnan(sensed).any()
+    torch.testing.assert_close(sensed[missing], own[missing])  # own position where missing
     terms = sum(info[t] for t in ("reward/shaping", "reward/boundary", "reward/capture"))
     torch.testing.assert_close(nxt["pursuer", "reward"][..., 0][live], terms[live])
     assert nxt["done"].sum() >= 2  # episodes ended, and the wrapper reset the env

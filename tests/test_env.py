@@ -9,7 +9,6 @@ The ecosystem's wrappers and the constructors are tested in test_ecosystem.py.
 from __future__ import annotations
 
 import gc
-import importlib
 import re
 import warnings
 import weakref
@@ -19,7 +18,9 @@ import numpy as np
 import pytest
 from gymnasium import spaces
 from gymnasium.utils.env_checker import data_equivalence
-from pettingzoo.test import parallel_api_test, parallel_seed_test
+from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test, seed_test
+from pettingzoo.utils.conversions import parallel_to_aec_wrapper
+from pettingzoo.utils.wrappers import AssertOutOfBoundsWrapper, OrderEnforcingWrapper
 
 from crs_mujoco import EVADER_MOVES, PURSUER_MOVES, REGIMES, BatchedPursuit, EnvConfig, PursuitEnv
 from crs_mujoco.game.sensor import DELAYED, FRESH, MISSING
@@ -28,6 +29,14 @@ CONFIGS = {
     "default": EnvConfig(),
     "wall-halfplane": EnvConfig(boundary="wall", pursuer_mask="halfplane", evader_mask="halfplane"),
     "3v2": EnvConfig(n_pursuers=3, n_evaders=2),
+    "scenario2-3v2": EnvConfig(n_pursuers=3, n_evaders=2, scenario=2),
+    "walled-1v1-none": EnvConfig(
+        n_pursuers=1, boundary="wall", pursuer_mask="none", evader_mask="none"
+    ),
+    "walled-1v1-halfplane": EnvConfig(
+        n_pursuers=1, boundary="wall", pursuer_mask="halfplane", evader_mask="halfplane"
+    ),
+    "lossy-channel": EnvConfig(packet_loss=0.5, tau_dist="uniform", tau_min=1, tau_max=6),
     # the channel (lossy, jittery, stale reports, ages in the observation) and a
     # heterogeneous team (docs/rules.md: Communication channel, Heterogeneous teams)
     "channel-mixed-team": EnvConfig(
@@ -64,54 +73,70 @@ def hover(env: PursuitEnv) -> dict:
     return {a: 8 for a in env.agents}
 
 
-def nan_aware_equivalence(a, b, exact=False):
-    """Gymnasium's `data_equivalence`, except that NaN equals NaN in float arrays."""
-    if isinstance(a, dict) and type(a) is type(b):
-        return a.keys() == b.keys() and all(nan_aware_equivalence(a[k], b[k]) for k in a)
-    if isinstance(a, np.ndarray) and type(a) is type(b) and a.dtype.kind == "f":
-        return a.shape == b.shape and a.dtype == b.dtype and np.allclose(a, b, equal_nan=True)
-    return data_equivalence(a, b, exact)
+HETEROGENEOUS_AGENTS = (
+    "Agents have different action space sizes",
+    "Agents have different observation space sizes",
+    "Observations are different shapes",
+)
+"""`api_test`'s advisories for envs whose agents differ (pursuers 9 moves, evaders 13)."""
 
 
-@pytest.fixture
-def nan_equal_seed_test(monkeypatch):
-    """PettingZoo's seed tests compare infos with `np.allclose`, for which NaN != NaN.
-
-    `sensor_position` is NaN where an evader is missing, so identical infos would compare
-    unequal; the seed tests run with NaN equal to NaN (and everything else as before).
-    """
-    module = importlib.import_module("pettingzoo.test.seed_test")
-    monkeypatch.setattr(module, "data_equivalence", nan_aware_equivalence)
+def aec(cfg: EnvConfig):
+    """The AEC env of `cfg`, wrapped as `crs_mujoco.env` wraps it."""
+    return OrderEnforcingWrapper(AssertOutOfBoundsWrapper(parallel_to_aec_wrapper(PursuitEnv(cfg))))
 
 
 # -- conformance ----------------------------------------------------------------------
+# PettingZoo's four suites exactly as PettingZoo ships them (no comparison patched),
+# warnings as errors: observations and infos must hold no NaN, since the seed tests
+# compare them with `np.allclose`, for which NaN differs from NaN.
+
+SUITES = {**CONFIGS, **PHYSICAL}
 
 
-@pytest.mark.parametrize("name", list(CONFIGS) + list(PHYSICAL))
+@pytest.mark.parametrize("name", list(SUITES))
 def test_pettingzoo_parallel_api(name):
-    cfg = {**CONFIGS, **PHYSICAL}[name]
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        parallel_api_test(PursuitEnv(cfg), num_cycles=500)
+        parallel_api_test(PursuitEnv(SUITES[name]), num_cycles=500)
 
 
-def test_nan_aware_equivalence_is_needed_and_still_tells_values_apart():
-    """Gymnasium's equivalence calls NaN infos unequal; the NaN-aware one only that."""
-    a = {"p": {"sensor_position": np.array([[np.nan, np.nan], [1.0, 2.0]])}}
-    b = {"p": {"sensor_position": np.array([[np.nan, np.nan], [1.0, 2.0]])}}
-    c = {"p": {"sensor_position": np.array([[np.nan, np.nan], [1.0, 3.0]])}}
-    d = {"p": {"sensor_position": np.array([[0.0, np.nan], [1.0, 2.0]])}}
-    assert not data_equivalence(a, b)
-    assert nan_aware_equivalence(a, b)
-    assert not nan_aware_equivalence(a, c) and not nan_aware_equivalence(a, d)
-
-
-@pytest.mark.parametrize("name", list(CONFIGS) + list(PHYSICAL))
-def test_pettingzoo_parallel_seed(name, nan_equal_seed_test):
-    cfg = {**CONFIGS, **PHYSICAL}[name]
+@pytest.mark.parametrize("name", list(SUITES))
+def test_pettingzoo_parallel_seed(name):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        parallel_seed_test(lambda: PursuitEnv(cfg), num_cycles=300)
+        parallel_seed_test(lambda: PursuitEnv(SUITES[name]), num_cycles=300)
+
+
+@pytest.mark.parametrize("name", list(SUITES))
+def test_pettingzoo_aec_api_and_seed(name):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        for message in HETEROGENEOUS_AGENTS:
+            warnings.filterwarnings("ignore", message=message)
+        api_test(aec(SUITES[name]), num_cycles=300)
+        seed_test(lambda: aec(SUITES[name]), num_cycles=200)
+
+
+def test_the_suites_meet_missing_evaders():
+    """Under random moves, as the seed tests play, these configs lose sight of evaders
+    (what made the seed tests fail while a missing evader's sensor_position was NaN)."""
+    rng = np.random.default_rng(0)
+    for name in ("scenario2-3v2", "walled-1v1-none", "walled-1v1-halfplane"):
+        env = PursuitEnv(SUITES[name])
+        _, infos = env.reset(seed=0)
+        missing = 0
+        for _ in range(300):
+            if not env.agents:
+                _, infos = env.reset()
+            missing += sum(
+                int((info["sensor_regime"] == MISSING).sum())
+                for a, info in infos.items()
+                if a.startswith("pursuer")
+            )
+            actions = {a: int(rng.integers(env.action_space(a).n)) for a in env.agents}
+            _, _, _, _, infos = env.step(actions)
+        assert missing, name
 
 
 def test_env_is_a_thin_shell_over_one_batched_env():
@@ -272,7 +297,9 @@ def check_infos(env, infos, rewards=None):
             assert age.dtype == np.int64 and age.shape == (NE,)
             assert set(regime.tolist()) <= set(range(len(REGIMES)))
             missing = regime == MISSING
-            assert np.isnan(position[missing]).all() and not np.isnan(position[~missing]).any()
+            assert not np.isnan(position).any()
+            own = np.broadcast_to(info["position"], position.shape)
+            np.testing.assert_array_equal(position[missing], own[missing])  # own where missing
             expected_age = np.select([regime == FRESH, regime == DELAYED], [0, tau], -1)
             np.testing.assert_array_equal(age, expected_age)
             fresh = regime == FRESH
@@ -297,7 +324,8 @@ def test_infos_after_reset_and_step():
 
 
 def test_sensor_infos_of_a_missing_then_delayed_evader():
-    """Scenario 2 starts beyond rc: missing (NaN, age -1) until t = tau, then delayed (age tau)."""
+    """Scenario 2 starts beyond rc: missing (own position, age -1) until t = tau, then
+    delayed (age tau)."""
     cfg = EnvConfig(arena_size=(40, 40), scenario=2, tau=3, boundary="wall")
     env = PursuitEnv(cfg)
     _, infos = env.reset(seed=0)
@@ -312,7 +340,7 @@ def test_sensor_infos_of_a_missing_then_delayed_evader():
             info = infos[p]
             if t < cfg.tau:
                 assert info["sensor_regime"].tolist() == [MISSING]
-                assert np.isnan(info["sensor_position"]).all()
+                np.testing.assert_array_equal(info["sensor_position"][0], info["position"])
                 assert info["sensor_age"].tolist() == [-1]
             else:  # the band of the true distance now, the report tau steps old
                 d = np.linalg.norm(info["position"] - evader_track[t])
@@ -429,7 +457,7 @@ def test_capture_terminates_every_agent():
     # The captured evader is out of play: every pursuer now misses it.
     for a in ("pursuer_0", "pursuer_1"):
         assert infos[a]["sensor_regime"].tolist() == [MISSING]
-        assert np.isnan(infos[a]["sensor_position"]).all()
+        np.testing.assert_array_equal(infos[a]["sensor_position"][0], infos[a]["position"])
         assert infos[a]["sensor_age"].tolist() == [-1]
     assert obs["evader_0"]["action_mask"].tolist() == HOVER_ONLY_E
     with pytest.raises(RuntimeError, match="reset"):
@@ -508,7 +536,7 @@ def test_actions_for_agents_that_left_play_are_ignored_whatever_their_value():
     for out, pos, t in runs[1:]:
         np.testing.assert_array_equal(pos, runs[0][1])
         np.testing.assert_array_equal(t, runs[0][2])
-        assert nan_aware_equivalence(out[-1][1], runs[0][0][-1][1])  # rewards
+        assert data_equivalence(out[-1][1], runs[0][0][-1][1])  # rewards
         assert all("pursuer_0" not in part for step in out for part in step)
     with pytest.raises(ValueError, match=r"unknown agents \['pursuer_9'\]"):
         env.step(hover(env) | {"pursuer_9": 8})

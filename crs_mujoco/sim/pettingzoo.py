@@ -21,14 +21,15 @@ Observations by `mask_in`: `"observation"` (default) gives
 puts the mask in `infos[agent]["action_mask"]`.
 
 Infos hold numeric arrays and floats only (so that TorchRL's `PettingZooWrapper` can
-stack them), as of the returned observation:
+stack them), never NaN (PettingZoo's seed tests compare them with `np.allclose`), as of
+the returned observation:
 
 | key                | agents     | dtype, shape     | value                                          |
 |--------------------|------------|------------------|------------------------------------------------|
 | `position`         | all        | float64 (2,)     | (x, y) cells after the step (where it left, for an agent leaving play) |
 | `reward/shaping`, `reward/boundary`, `reward/capture` | all | float | the reward's terms (they sum to it); 0.0 after reset |
 | `sensor_regime`    | pursuers   | int8 (NE,)       | per evader, a code indexing `crs_mujoco.REGIMES` |
-| `sensor_position`  | pursuers   | float64 (NE, 2)  | per evader, the perceived (x, y) cells; NaN where missing |
+| `sensor_position`  | pursuers   | float64 (NE, 2)  | per evader, the perceived (x, y) cells; the pursuer's own position where missing (the observation's convention; `sensor_regime` says missing) |
 | `sensor_age`       | pursuers   | int64 (NE,)      | steps since the perceived position was true: 0 fresh, the delay when delayed, the delay plus the steps since it arrived when stale, -1 missing |
 | `action_mask`      | all, with `mask_in="info"` | int8 (9,) / (13,) | the observation's action mask |
 
@@ -62,7 +63,6 @@ from pettingzoo.utils.wrappers import AssertOutOfBoundsWrapper, OrderEnforcingWr
 
 from crs_mujoco.game.config import EnvConfig
 from crs_mujoco.game.rewards import TERMS
-from crs_mujoco.game.sensor import MISSING, REGIMES
 from crs_mujoco.game.sides import side_of
 from crs_mujoco.sim.batched import BatchedPursuit
 from crs_mujoco.sim.physics import agent_names
@@ -116,9 +116,6 @@ class PursuitEnv(ParallelEnv):
         """Each agent's (side name, index)."""
         self._column = {a: j for j, a in enumerate(self.possible_agents)}
         """Each agent's column among all agents, pursuers first."""
-        self._unseen = np.zeros(len(REGIMES))
-        """Added to a perceived position by regime code: NaN where missing, else 0."""
-        self._unseen[MISSING] = np.nan
         self.observation_spaces = {a: self._observation_space(a) for a in self.possible_agents}
         self.action_spaces = {
             a: spaces.Discrete(self._slot[a][0].n_moves) for a in self.possible_agents
@@ -167,7 +164,7 @@ class PursuitEnv(ParallelEnv):
             "evader": info["evader_pos"][0].astype(np.float64),
         }
         regime = info["regime"][0].astype(np.int8)
-        sensed = info["perceived_pos"][0] + self._unseen[regime][..., None]  # NaN where missing
+        sensed = info["perceived_pos"][0].astype(np.float64)  # own position where missing
         age = info["age"][0].astype(np.int64)
         if terms is None:
             values = dict.fromkeys(TERMS, [0.0] * self.config.n_agents)
