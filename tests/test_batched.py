@@ -448,6 +448,18 @@ def test_bad_seeds_are_refused(seed):
         env.reset(seed=seed)
 
 
+@pytest.mark.parametrize("seed", [1.5, 2.0, np.float64(3.0), True, "ab", b"ab", {1: 2}])
+def test_a_seed_that_is_no_integer_is_refused_saying_seeds_are_integers(seed):
+    """reset(seed=1.5) said "'float' object is not iterable"; b"ab" seeded 2 envs with
+    97 and 98. Now one line naming seed, the value and what is allowed."""
+    env = BatchedPursuit(EnvConfig(), 2)
+    with pytest.raises(TypeError) as err:
+        env.reset(seed=seed)
+    message = str(err.value)
+    assert f"seed={seed!r}" in message and "integer" in message and "2 " in message
+    assert "\n" not in message
+
+
 # -- rule policy ----------------------------------------------------------------------
 
 

@@ -542,6 +542,21 @@ def test_actions_for_agents_that_left_play_are_ignored_whatever_their_value():
         env.step(hover(env) | {"pursuer_9": 8})
 
 
+@pytest.mark.parametrize("seed", [1.5, 2.0, np.float64(3.0), True, "7", [3], -1])
+def test_a_seed_that_is_no_non_negative_integer_is_refused(seed):
+    """PettingZoo's reset takes None or an int: anything else is one line naming seed,
+    the value and what is allowed, before anything changes."""
+    env = PursuitEnv(EnvConfig())
+    with pytest.raises((TypeError, ValueError)) as err:
+        env.reset(seed=seed)
+    message = str(err.value)
+    assert f"seed={seed!r}" in message and "non-negative integer" in message
+    assert err.type is (ValueError if seed == -1 else TypeError)
+    assert not env.agents
+    env.reset(seed=np.int64(3))  # numpy integers are integers
+    assert env.agents
+
+
 def test_numpy_integer_actions_are_accepted():
     env = PursuitEnv(EnvConfig())
     env.reset(seed=0)

@@ -409,22 +409,26 @@ class BatchedPursuit:
         return self._obs, self._info_of(self._state, self._obs)
 
     def _seed(self, seed: int | Sequence[int] | None) -> None:
+        allowed = (
+            f"expected None, a non-negative integer or {self.num_envs} non-negative "
+            "integers (one per env)"
+        )
         if seed is None:
             self.seed_entropy[:] = np.random.SeedSequence().entropy
             self.seed_key = np.arange(self.num_envs)
         elif isinstance(seed, numbers.Integral) and not isinstance(seed, bool):
             if seed < 0:
-                raise ValueError(f"seed={seed} is invalid: expected a non-negative integer")
+                raise ValueError(f"seed={seed} is invalid: {allowed}")
             self.seed_entropy[:] = int(seed)
             self.seed_key = np.arange(self.num_envs)
-        else:
+        elif isinstance(seed, (Sequence, np.ndarray)) and not isinstance(seed, (str, bytes)):
             seeds = list(seed)
             if not self._per_env_ints(seeds):
-                raise ValueError(
-                    f"seed must be a non-negative int or {self.num_envs} non-negative ints; got {seed!r}"
-                )
+                raise ValueError(f"seed={seed!r} is invalid: {allowed}")
             self.seed_entropy[:] = [int(s) for s in seeds]
             self.seed_key = np.zeros(self.num_envs, dtype=np.int64)
+        else:
+            raise TypeError(f"seed={seed!r} is invalid: seeds are integers; {allowed}")
 
     def _info_of(self, state: State, obs: Observation) -> dict:
         return {

@@ -199,6 +199,13 @@ class PursuitEnv(ParallelEnv):
     # -- API --------------------------------------------------------------------------
     def reset(self, seed: int | None = None, options: dict | None = None):
         """Start an episode; without a seed, the next episode of the current seed stream."""
+        if seed is not None and (not isinstance(seed, numbers.Integral) or isinstance(seed, bool)):
+            raise TypeError(
+                f"seed={seed!r} is invalid: seeds are integers; expected None or a "
+                "non-negative integer"
+            )
+        if seed is not None and seed < 0:
+            raise ValueError(f"seed={seed} is invalid: expected None or a non-negative integer")
         obs, info = self.core.reset(seed=seed)
         self.agents = list(self.possible_agents)
         self._started = True
