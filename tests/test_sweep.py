@@ -2,6 +2,7 @@
 
 import dataclasses
 import json
+import os
 import shutil
 
 import pytest
@@ -545,3 +546,110 @@ def test_an_option_and_a_set_item_that_disagree_are_refused_and_set_beats_quick(
     assert {(c.run.train_episodes, c.run.test_episodes) for c in quick} == {
         (6, grid.QUICK["test_episodes"])
     }
+
+
+# -- the local Ray instance listens on this machine only ------------------------------
+RAY_DRIVER = """\
+import json, os, sys
+from crs_mujoco.experiments.sweep import _connect_ray
+
+ray = _connect_ray(None)
+
+
+@ray.remote(num_cpus=1)
+def pid():
+    return os.getpid()
+
+
+print(json.dumps({"worker": ray.get(pid.remote())}), flush=True)
+sys.stdin.readline()  # until the test has read the sockets
+ray.shutdown()
+"""
+
+
+def _listening_sockets() -> dict[int, tuple[str, int]]:
+    """socket inode -> (address, port) of every listening TCP socket (/proc/net/tcp*)."""
+    import socket
+
+    found = {}
+    for name, family in (("tcp", socket.AF_INET), ("tcp6", socket.AF_INET6)):
+        path = f"/proc/net/{name}"
+        if not os.path.exists(path):
+            continue
+        with open(path) as f:
+            for line in f.readlines()[1:]:
+                fields = line.split()
+                if fields[3] != "0A":  # LISTEN
+                    continue
+                address, port = fields[1].split(":")
+                raw = bytes.fromhex(address)  # 32-bit words in host (little-endian) order
+                raw = b"".join(raw[i : i + 4][::-1] for i in range(0, len(raw), 4))
+                found[int(fields[9])] = (socket.inet_ntop(family, raw), int(port, 16))
+    return found
+
+
+def _process_tree(root: int) -> list[int]:
+    children: dict[int, list[int]] = {}
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                with open(f"/proc/{entry}/stat") as f:
+                    parent = int(f.read().rsplit(")", 1)[1].split()[1])
+            except OSError:
+                continue
+            children.setdefault(parent, []).append(int(entry))
+    tree, todo = [], [root]
+    while todo:
+        pid = todo.pop()
+        tree.append(pid)
+        todo += children.get(pid, [])
+    return tree
+
+
+def _listening_of(pids: list[int]) -> list[tuple[str, str, int]]:
+    """(process name, address, port) of the listening sockets the processes hold."""
+    sockets, held = _listening_sockets(), []
+    for pid in pids:
+        try:
+            fds = os.listdir(f"/proc/{pid}/fd")
+            with open(f"/proc/{pid}/comm") as f:
+                name = f.read().strip()
+        except OSError:
+            continue
+        for fd in fds:
+            try:
+                link = os.readlink(f"/proc/{pid}/fd/{fd}")
+            except OSError:
+                continue
+            if link.startswith("socket:[") and int(link[8:-1]) in sockets:
+                held.append((name, *sockets[int(link[8:-1])]))
+    return sorted(set(held))
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not os.path.exists("/proc/net/tcp"), reason="reads Linux's /proc")
+def test_the_local_ray_instance_listens_on_the_loopback_interface_only():
+    """The local Ray backend bound its GCS, raylet, object manager, workers and the
+    driver to every interface ('::' / 0.0.0.0): anyone on the network could reach them.
+    Every listening socket of the driver's process tree is now on the loopback one."""
+    import ipaddress
+    import subprocess
+    import sys
+
+    pytest.importorskip("ray")
+    proc = subprocess.Popen(
+        [sys.executable, "-c", RAY_DRIVER],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.DEVNULL,
+        text=True,
+    )
+    try:
+        json.loads(proc.stdout.readline())  # a worker has run a task
+        held = _listening_of(_process_tree(proc.pid))
+    finally:
+        proc.communicate("\n", timeout=120)
+    names = {name for name, _, _ in held}
+    assert {"gcs_server", "raylet"} <= names, held
+    public = [h for h in held if not ipaddress.ip_address(h[1].removeprefix("::ffff:")).is_loopback]
+    assert not public, f"listening beyond this machine: {public}"

@@ -66,7 +66,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     )
     sw.add_argument("--backend", default="local", help="'local' (default) or 'ray'")
     sw.add_argument(
-        "--ray-address", default=None, help="an existing Ray cluster (default: a local instance)"
+        "--ray-address",
+        default=None,
+        help="an existing Ray cluster (default: a local instance, listening on 127.0.0.1 only)",
     )
     sw.add_argument("--episodes", type=int, default=None, help="training episodes per run")
     sw.add_argument("--test-episodes", type=int, default=None, help="test episodes per run")

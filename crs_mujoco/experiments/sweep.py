@@ -8,8 +8,8 @@ and never rewrites a row. A chunk's Trainer is checkpointed every `checkpoint_mi
 runs of a chunk without a checkpoint are trained again from the start.
 
 Backends: `local` trains the chunks one after another in this process; `ray` sends each
-chunk to a Ray task (an existing cluster at `ray_address`, or a local Ray instance) and
-writes the rows as tasks finish. A run's result does not depend on the other runs of
+chunk to a Ray task (an existing cluster at `ray_address`, or a local Ray instance whose
+servers listen on 127.0.0.1 only) and writes the rows as tasks finish. A run's result does not depend on the other runs of
 its chunk (docs/batching.md), so both backends give the same rows.
 """
 
@@ -391,12 +391,50 @@ def _connect_ray(address: str | None):
         if address:
             ray.init(address=address, ignore_reinit_error=True, log_to_driver=False)
         else:
-            ray.init(ignore_reinit_error=True, log_to_driver=False, include_dashboard=False)
+            _init_local_ray(ray)
     except Exception as err:  # ray raises ConnectionError, RuntimeError, ValueError...
         raise ValueError(
             f"cannot start or reach Ray at {address or 'a local instance'}: {err}"
         ) from None
     return ray
+
+
+LOOPBACK = ("127.0.0.1", "::1", "localhost")
+
+
+def _init_local_ray(ray) -> None:
+    """Start a Ray instance on this machine whose servers (GCS, raylet, object manager,
+    workers, agents, the driver) listen on the loopback interface only.
+
+    Ray binds its servers to the node's IP address, and on Linux it turns a node IP of
+    127.0.0.1 into the machine's network address (for clusters); only where "clusters are
+    off" (`ray_constants.ENABLE_RAY_CLUSTER`, the `RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER`
+    switch, false by default on macOS and Windows) does it keep the loopback address. So
+    that switch is off while the instance starts, and the node address is checked after:
+    an instance that is not on the loopback interface is shut down and refused."""
+    from ray._private import ray_constants
+
+    saved = ray_constants.ENABLE_RAY_CLUSTER
+    ray_constants.ENABLE_RAY_CLUSTER = False
+    try:
+        ray.init(
+            ignore_reinit_error=True,
+            log_to_driver=False,
+            include_dashboard=False,
+            dashboard_host="127.0.0.1",
+            _node_ip_address="127.0.0.1",
+        )
+    finally:
+        ray_constants.ENABLE_RAY_CLUSTER = saved
+    node = ray.util.get_node_ip_address()
+    if node not in LOOPBACK:
+        ray.shutdown()
+        raise RuntimeError(
+            f"the local instance's node address is {node}, not 127.0.0.1: its servers would "
+            "listen on the network (Ray "
+            f"{ray.__version__}); use --backend local, or start a cluster bound as you "
+            "choose and pass --ray-address"
+        )
 
 
 def run_sweep(
