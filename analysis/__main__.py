@@ -1,6 +1,6 @@
 """`python -m analysis SOURCE... --out DIR`: table, verdicts and figures of sweep rows."""
 
-from analysis.aggregate import main
+from .aggregate import main
 
 if __name__ == "__main__":
     main()

@@ -8,7 +8,8 @@ Uncertainty: a cell's success rate and mean steps are the means over its seeds o
 seed's test-episode mean. Their 95% intervals are percentile intervals of a two-level
 bootstrap: seeds are resampled with replacement, then each drawn seed's test episodes
 (a success count is redrawn as Binomial(n, p); a mean number of steps as normal with the
-seed's standard error). Cells are independent runs and are resampled independently;
+seed's standard error, clipped to [1, max_steps]: no interval of mean steps goes below
+1 step). Cells are independent runs and are resampled independently;
 every statistic of the verdicts (`analysis/verdicts.py`) is recomputed on the same
 replicates. With one seed only the test episodes are resampled, so the intervals then
 say nothing about seed-to-seed variation.
@@ -28,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from analysis.experiments import EXPERIMENTS, x_key
+from .experiments import EXPERIMENTS, x_key
 
 BOOTSTRAP = 2000
 """Default bootstrap replicates."""
@@ -51,6 +52,9 @@ class Point:
     success_reps: np.ndarray | None = None
     """(B,) bootstrap replicates of the success rate."""
     steps_reps: np.ndarray | None = None
+    crossplay_reps: dict[str, np.ndarray] = field(default_factory=dict)
+    """(B,) bootstrap replicates of each cross-play success rate every row has (the same
+    seeds drawn as for `success_reps`, so a difference of the two is paired)."""
 
     @property
     def seeds(self) -> list[int]:
@@ -86,22 +90,136 @@ class Point:
         return float(np.mean(values))
 
     def ci(self, metric: str) -> tuple[float, float]:
-        reps = self.success_reps if metric == "success" else self.steps_reps
+        """The 95% interval of 'success', 'steps' or a cross-play pairing's success."""
+        if metric in ("success", "steps"):
+            reps = self.success_reps if metric == "success" else self.steps_reps
+        else:
+            reps = self.crossplay_reps[metric]
         return tuple(float(v) for v in np.percentile(reps, [2.5, 97.5]))
 
 
 # -- loading --------------------------------------------------------------------------
+def _rows_of(source: Path) -> list[tuple[str, dict]]:
+    """(where, row) of every row of `source`: `where` names the row's file (a sweep
+    folder's `rows/NAME.json`) or the row file and its place in it (`FILE: row 3`)."""
+    from crs_mujoco.files import read_json, read_rows
+
+    source = Path(source)
+    if source.is_dir() and (source / "rows").is_dir():
+        return [(str(p), read_json(p)) for p in sorted((source / "rows").glob("*.json"))]
+    rows = read_rows(source)
+    file = source / "rows.jsonl.gz" if source.is_dir() else source
+    return [(f"{file}: row {i}", row) for i, row in enumerate(rows, 1)]
+
+
+def _number(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def _field(row: dict, where: str, path: str, kind: str):
+    """The field `path` ('test.success_rate') of `row`, checked to be of `kind`: 'text',
+    'list', 'table', 'count' (an integer >= 0), 'episodes' (an integer >= 1), 'rate' (a
+    number in [0, 1]), 'steps' (a number >= 0), 'number' (finite), 'curve' (a list of
+    finite numbers). A missing or bad field is a ValueError naming the row and field."""
+    value = row
+    for i, name in enumerate(path.split(".")):
+        if not isinstance(value, dict) or name not in value:
+            missing = ".".join(path.split(".")[: i + 1])
+            raise ValueError(
+                f"{where}: no field {missing!r} (the analysis reads {path}): not a result "
+                "row of crs-mujoco sweep, or a damaged one"
+            )
+        value = value[name]
+    expected = {
+        "text": "a string",
+        "list": "a list",
+        "table": "a JSON object",
+        "count": "an integer >= 0",
+        "episodes": "an integer >= 1",
+        "rate": "a number in [0, 1]",
+        "steps": "a number >= 0",
+        "number": "a finite number",
+        "curve": "a list of finite numbers",
+    }[kind]
+    if kind == "text":
+        ok = isinstance(value, str)
+    elif kind == "list":
+        ok = isinstance(value, list)
+    elif kind == "table":
+        ok = isinstance(value, dict)
+    elif kind in ("count", "episodes"):
+        ok = isinstance(value, int) and not isinstance(value, bool)
+        ok = ok and value >= (1 if kind == "episodes" else 0)
+    elif kind == "curve":
+        ok = isinstance(value, list) and all(_number(v) for v in value)
+        ok = ok and bool(np.isfinite(np.asarray(value, dtype=np.float64)).all())
+    else:
+        ok = _number(value) and bool(np.isfinite(value))
+        ok = ok and (kind != "rate" or 0 <= value <= 1) and (kind != "steps" or value >= 0)
+    if not ok:
+        shown = "NaN" if isinstance(value, float) and np.isnan(value) else repr(value)
+        if kind == "curve" and isinstance(value, list):
+            shown = f"a list of {len(value)} holding {next(v for v in value if not _finite(v))!r}"
+        raise ValueError(f"{where}: {path} is {shown[:80]}: expected {expected}")
+    return value
+
+
+def _finite(value) -> bool:
+    return _number(value) and bool(np.isfinite(value))
+
+
+ROW_FIELDS = (
+    ("cell_id", "text"),
+    ("seed", "count"),
+    ("setting", "text"),
+    ("experiments", "list"),
+    ("axes", "table"),
+    ("run.env.scenario", "count"),
+    ("run.env.n_pursuers", "episodes"),
+    ("run.env.n_evaders", "episodes"),
+    ("run.env.max_steps", "episodes"),
+    ("test.episodes", "episodes"),
+    ("test.success_rate", "rate"),
+    ("test.mean_steps", "steps"),
+    ("test.exit_rate", "rate"),
+    ("train.episodes", "count"),
+)
+"""The fields of a result row the analysis reads, and what each must hold."""
+
+
+def check_row(row, where: str) -> dict:
+    """`row`, once every field the analysis reads is there and valid (ValueError naming
+    `where` and the field otherwise; e.g. a NaN success rate or no `test`)."""
+    if not isinstance(row, dict):
+        raise ValueError(f"{where}: a row is a JSON object, not {type(row).__name__}")
+    for path, kind in ROW_FIELDS:
+        _field(row, where, path, kind)
+    if "steps_sd" in row["test"]:
+        _field(row, where, "test.steps_sd", "steps")
+    for side in ("pursuer_reward", "evader_reward"):
+        if side in row["train"]:
+            _field(row, where, f"train.{side}", "curve")
+    for key, game in (row.get("crossplay") or {}).items():
+        if isinstance(game, dict) and game.get("success_rate") is not None:
+            _field(row, where, f"crossplay.{key}.success_rate", "rate")
+            if "episodes" in game:
+                _field(row, where, f"crossplay.{key}.episodes", "episodes")
+    return row
+
+
 def load_rows(sources: Iterable[Path]) -> list[dict]:
     """Rows of every source; a (cell, seed) found twice is kept once (the first), in the
     experiments of both (two sweeps whose grids share a configuration, e.g. the baselines'
     CRS-DQN cell and the delay grid's tau = 5). Settings are read under today's names
-    (`literal` is `exit-paper`, `walled` is `walled-halfplane`)."""
+    (`literal` is `exit-paper`, `walled` is `walled-halfplane`). A row missing a field the
+    analysis reads, or holding a bad value (a NaN success rate), is a ValueError naming
+    its file and the field (`check_row`)."""
     from crs_mujoco.experiments.grid import setting_name
-    from crs_mujoco.files import read_rows
 
     seen: dict[tuple[str, int], dict] = {}
     for src in sources:
-        for row in read_rows(src):
+        for where, row in _rows_of(src):
+            check_row(row, where)
             # settings named by an earlier version are read under today's names
             row["setting"] = setting_name(row["setting"])
             for point in row["axes"].values():
@@ -217,7 +335,8 @@ def points(rows: Sequence[dict]) -> list[Point]:
 
 
 def bootstrap(pts: Sequence[Point], replicates: int, seed: int = 0) -> None:
-    """Fill each point's success_reps / steps_reps (see the module docstring).
+    """Fill each point's success_reps, steps_reps and crossplay_reps (see the module
+    docstring).
 
     Each cell draws from its own generator, seeded by `seed` and its cell id, so that its
     replicates (and every verdict built on them) do not depend on which other rows were
@@ -237,6 +356,20 @@ def bootstrap(pts: Sequence[Point], replicates: int, seed: int = 0) -> None:
         cap = float(p.rows[0]["run"]["env"]["max_steps"])
         draw = mean[pick] + se[pick] * rng.standard_normal(pick.shape)
         p.steps_reps = np.clip(draw, 1.0, cap).mean(1)  # steps lie in [1, max_steps]
+        # the cross-play games of the same runs: the same seeds, drawn after the test's
+        # (so adding them changed none of the replicates above)
+        p.crossplay_reps = {}
+        for key in CROSSPLAY_KEYS:
+            games = [r.get("crossplay", {}).get(key) for r in p.rows]
+            if any(g is None or g.get("success_rate") is None for g in games):
+                continue
+            # played on the run's test episodes (rows that do not say how many: as many)
+            gn = np.array(
+                [g.get("episodes", r["test"]["episodes"]) for g, r in zip(games, p.rows)],
+                dtype=np.int64,
+            )
+            rate = np.array([g["success_rate"] for g in games])
+            p.crossplay_reps[key] = (rng.binomial(gn[pick], rate[pick]) / gn[pick]).mean(1)
 
 
 # -- the results table ----------------------------------------------------------------
@@ -396,8 +529,9 @@ def analyze(
 
     `experiments`: only these experiments' points (a cell shared with another
     experiment counts in the named ones alone); all rows are still consolidated."""
-    from analysis import verdicts as verdicts_mod
     from crs_mujoco.files import atomic_write, refuse_foreign_folder, writable_folder, write_json
+
+    from . import verdicts as verdicts_mod
 
     out = writable_folder(Path(out))
     refuse_foreign_folder(out, "analysis")
@@ -420,8 +554,8 @@ def analyze(
         write_rows(out / "rows.jsonl.gz", rows)
     _write_csv(out / "table.csv", tab)
     atomic_write(out / "table.md", lambda f: f.write(table_markdown(tab).encode()))
-    from analysis.channel import channel_verdicts
-    from analysis.reward_curves import reward_verdicts
+    from .channel import channel_verdicts
+    from .reward_curves import reward_verdicts
 
     verdicts = {
         **verdicts_mod.all_verdicts(pts),
@@ -429,6 +563,7 @@ def analyze(
         **channel_verdicts(pts),
     }
     meta = {
+        "not_judged": verdicts_mod.not_judged(pts, verdicts),
         "bootstrap_replicates": replicates,
         "bootstrap_seed": seed,
         "only_experiments": None if experiments is None else list(experiments),
@@ -437,7 +572,7 @@ def analyze(
         **run_summary(rows),
     }
     write_json(out / "verdicts.json", {"meta": meta, "claims": verdicts})
-    from analysis import blocks
+    from . import blocks
 
     atomic_write(
         out / "training.md",
@@ -448,8 +583,8 @@ def analyze(
     )
     written = []
     if figures:
-        from analysis import figures as figures_mod
-        from analysis.channel import channel_figures
+        from . import figures as figures_mod
+        from .channel import channel_figures
 
         written = figures_mod.all_figures(pts, out / "figures")
         written += channel_figures(pts, out / "figures")
@@ -462,11 +597,8 @@ def analyze(
     }
 
 
-def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
-    ap = argparse.ArgumentParser(
-        prog="python -m analysis",
-        description="Aggregate sweep rows: results table, verdicts per claim, figures.",
-    )
+def add_arguments(ap: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """The analysis' options, shared by `python -m analysis` and `crs-mujoco analyze`."""
     ap.add_argument("sources", nargs="+", help="sweep folders or rows.jsonl.gz files")
     ap.add_argument("--out", required=True, help="folder for the table, verdicts and figures")
     ap.add_argument("--bootstrap", type=int, default=BOOTSTRAP, help="bootstrap replicates")
@@ -478,11 +610,20 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         metavar="NAME,...",
         help=f"only these experiments (of {', '.join(EXPERIMENTS)}; default all)",
     )
-    return ap.parse_args(argv)
+    return ap
 
 
-def main(argv: Sequence[str] | None = None) -> Path:
-    args = parse_args(argv)
+DESCRIPTION = "Aggregate sweep rows: results table, verdicts per claim, figures."
+
+
+def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
+    ap = argparse.ArgumentParser(prog="python -m analysis", description=DESCRIPTION)
+    return add_arguments(ap).parse_args(argv)
+
+
+def run(args: argparse.Namespace) -> Path:
+    """The analysis of parsed options (`add_arguments`): writes `--out` and prints what
+    it found; a bad option or row is a one-line `SystemExit("error: ...")`."""
     if args.bootstrap < 100:
         raise SystemExit(f"error: --bootstrap={args.bootstrap} must be >= 100")
     try:
@@ -496,7 +637,7 @@ def main(argv: Sequence[str] | None = None) -> Path:
         )
     except ValueError as err:
         raise SystemExit(f"error: {err}") from None
-    from analysis.verdicts import short_lines
+    from .verdicts import short_lines
 
     print(f"{result['rows']} rows, {result['points']} cells x experiments -> {result['out']}/")
     for line in short_lines(result["claims"]):
@@ -504,3 +645,7 @@ def main(argv: Sequence[str] | None = None) -> Path:
     if result["figures"]:
         print(f"{len(result['figures'])} figure files in {result['out']}/figures/")
     return Path(args.out)
+
+
+def main(argv: Sequence[str] | None = None) -> Path:
+    return run(parse_args(argv))

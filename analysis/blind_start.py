@@ -24,11 +24,12 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from analysis.aggregate import CELL_FIELDS
-from analysis.experiments import EXPERIMENTS
 from crs_mujoco.experiments.grid import GRID_SETTINGS, expand, sweep_preset_names
 from crs_mujoco.experiments.rollout import FIXED_POLICIES, fixed_policy, play
 from crs_mujoco.files import atomic_write, write_csv, write_json
+
+from .aggregate import CELL_FIELDS
+from .experiments import EXPERIMENTS
 
 PRESETS = ("delay_one_evader", "delay_two_evaders", "radius", "ratio")
 COLUMNS = (

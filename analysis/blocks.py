@@ -20,7 +20,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from analysis.reward_curves import BLOCKS, blocks
+from .reward_curves import BLOCKS, blocks
 
 PAIRINGS = ("learned-vs-rule", "rule-vs-learned", "learned-vs-random", "random-vs-learned")
 """Cross-play pairings, pursuers first (`learn.crossplay`)."""

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from analysis.verdicts import (
+from .verdicts import (
     _at,
     _curves,
     _panel,
@@ -167,13 +167,13 @@ def _bars(ax, groups: list, series: list, find, label, metric: str) -> None:
 
 
 def _figure(rows: int, height: float):
-    from analysis.figures import _plt
+    from .figures import _plt
 
     return _plt().subplots(rows, 2, figsize=(10, height * rows), squeeze=False)
 
 
 def _finish(fig, axes, title: str, items, out, stem: str, ncol: int, bottom: float) -> list:
-    from analysis.figures import _legend_below, _save, protocol
+    from .figures import _legend_below, _save, protocol
 
     _legend_below(fig, axes[0, 0], ncol=ncol)
     fig.suptitle(

@@ -18,8 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
-from analysis.aggregate import BOOTSTRAP, bootstrap, load_rows, points
-from analysis.verdicts import _at, _curves, interval, sign_of, slope
+from .aggregate import BOOTSTRAP, bootstrap, load_rows, points
+from .verdicts import _at, _curves, interval, sign_of, slope
 
 
 def compare(

@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from analysis.experiments import EXPERIMENTS, x_key
+from .experiments import EXPERIMENTS, x_key
 
 FORMATS = ("png", "svg")
 
@@ -246,19 +246,33 @@ def metric_panels(pts, out: Path, setting: str, experiment: str, bars: bool) -> 
 
 
 CROSSPLAY_STYLE = {
-    "test": ("both learned (the test)", "-", "o"),
-    "learned-vs-rule": ("learned pursuers vs rule evader", "--", "^"),
-    "learned-vs-random": ("learned pursuers vs random evader", ":", "^"),
-    "rule-vs-learned": ("rule pursuers vs learned evader", "--", "v"),
-    "random-vs-learned": ("random pursuers vs learned evader", ":", "v"),
+    "test": ("both learned (the test)", "-", "o", True),
+    "learned-vs-rule": ("learned pursuers vs rule evader", "--", "^", False),
+    "learned-vs-random": ("learned pursuers vs random evader", ":", "s", False),
+    "rule-vs-learned": ("rule pursuers vs learned evader", "-.", "v", True),
+    "random-vs-learned": ("random pursuers vs learned evader", (0, (1, 1)), "D", True),
 }
-"""Line style of each game in the cross-play figures."""
+"""Label, line style, marker and whether the marker is filled, of each game in the
+cross-play figures: no two games share a line style and marker."""
+CROSSPLAY_OFFSET = 0.15
+"""Sideways offset between the games' points, as a share of the smallest step of x, so
+that a game at the same success as another (the learned pursuers against the rule
+evader and against the learned one) does not hide it."""
+
+
+def _offsets(xs: Sequence[float], n: int) -> np.ndarray:
+    """(n,) sideways offsets of n games' points, centred on 0."""
+    steps = np.diff(sorted(set(xs)))
+    unit = float(steps.min()) if len(steps) else 1.0
+    return (np.arange(n) - (n - 1) / 2) * CROSSPLAY_OFFSET * unit
 
 
 def crossplay_panels(pts, out: Path, setting: str, experiment: str) -> list[Path]:
     """Per figure of the experiment: the test success of every team against its x, beside
-    each learned side's success against the fixed opponents (the means over the seeds),
-    one panel per scenario and team. None when no row has cross-play games."""
+    each learned side's success against the fixed opponents (the means over the seeds,
+    with 95% bootstrap intervals), one panel per scenario and team; each game with its
+    own line style and marker, its points offset sideways. None when no row has
+    cross-play games."""
     plt = _plt()
     spec = EXPERIMENTS[experiment]
     written = []
@@ -270,7 +284,7 @@ def crossplay_panels(pts, out: Path, setting: str, experiment: str) -> list[Path
             continue
         teams = sorted({p.team for p in items})
         fig, axes = plt.subplots(
-            2, len(teams), figsize=(4 * len(teams), 6.5), squeeze=False, sharey=True
+            2, len(teams), figsize=(4.4 * len(teams), 7), squeeze=False, sharey=True
         )
         numeric = all(isinstance(p.x, (int, float)) for p in items)
         for row, scenario in enumerate((1, 2)):
@@ -280,13 +294,39 @@ def crossplay_panels(pts, out: Path, setting: str, experiment: str) -> list[Path
                     (p for p in items if p.scenario == scenario and p.team == team),
                     key=lambda p: x_key(p.x),
                 )
-                xs = [p.x for p in here] if numeric else list(range(len(here)))
-                for key, (label, style, marker) in CROSSPLAY_STYLE.items():
-                    ys = [p.success if key == "test" else p.crossplay(key) for p in here]
-                    if all(y is None for y in ys):
-                        continue
-                    ys = [np.nan if y is None else y for y in ys]
-                    ax.plot(xs, ys, style, marker=marker, ms=3, label=label)
+                xs = np.array([p.x for p in here] if numeric else range(len(here)), float)
+                games = [
+                    key
+                    for key in CROSSPLAY_STYLE
+                    if key == "test" or any(p.crossplay(key) is not None for p in here)
+                ]
+                for key, shift in zip(games, _offsets(xs, len(games))):
+                    label, style, marker, filled = CROSSPLAY_STYLE[key]
+                    metric = "success" if key == "test" else key
+                    ys, err = [], []
+                    for p in here:
+                        y = p.success if key == "test" else p.crossplay(key)
+                        if y is None or (key != "test" and key not in p.crossplay_reps):
+                            ys.append(np.nan)
+                            err.append((np.nan, np.nan))
+                            continue
+                        lo, hi = p.ci(metric)
+                        ys.append(y)
+                        err.append((max(0.0, y - lo), max(0.0, hi - y)))
+                    bars = ax.errorbar(
+                        xs + shift,
+                        ys,
+                        yerr=np.array(err).T,
+                        linestyle=style,
+                        marker=marker,
+                        ms=4,
+                        lw=1.1,
+                        elinewidth=0.8,
+                        capsize=2,
+                        label=label,
+                    )
+                    if not filled:
+                        bars.lines[0].set_markerfacecolor("white")
                 if not numeric:
                     ax.set_xticks(xs, [_x_label(experiment, p.x) for p in here])
                 ax.set_ylim(0, 1.05)
@@ -297,7 +337,8 @@ def crossplay_panels(pts, out: Path, setting: str, experiment: str) -> list[Path
         _legend_below(fig, axes[0, 0], ncol=3)
         fig.suptitle(
             f"Fig. {fig_no} cross-play: {experiment}, {_evaders(ne)} ({setting}, "
-            f"{protocol(items)})\nlines: test success, the mean over the seeds",
+            f"{protocol(items)})\nlines: test success, the mean over the seeds; error bars: "
+            "95% bootstrap intervals; the games' points are set slightly apart along x",
             fontsize=10,
         )
         fig.tight_layout(rect=(0, 0.08, 1, 1))

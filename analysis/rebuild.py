@@ -18,7 +18,7 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
-from analysis.aggregate import analyze
+from .aggregate import analyze
 
 DEFAULT_ROOT = Path("analysis/results")
 

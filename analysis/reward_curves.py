@@ -24,10 +24,16 @@ its 95% interval the t interval over the seeds (a panel with one seed is inconcl
    interval below SETTLED_SHARE; contradicted: above it; otherwise inconclusive.
 3. `r0_threshold`: per setting and scenario, an R0 "converges" when both rules above are
    supported for its cell's pursuers (rule 1's pursuer part only: Figs. 5-6 plot the
-   pursuers alone); the measured threshold is the smallest R0 from which every larger
-   R0 of the grid converges. supported: it is the paper's (50 / 70) or a grid step from
-   it; contradicted otherwise (also when no R0 converges). A scenario with fewer than
-   MIN_R0_VALUES values of R0 is not judged.
+   pursuers alone), "does not converge" when either is contradicted (the pursuers'
+   reward falls, or moves on after T), and is undetermined otherwise: an R0 not shown
+   to converge is not thereby shown not to. The threshold is the smallest R0 from which
+   every larger R0 of the grid converges; the thresholds the rows allow are those that
+   an undetermined R0 could make, either way (every R0 from it on converges or is
+   undetermined, and the R0 below it does not converge or is undetermined; "none" where
+   no R0 converges). supported: every threshold allowed is the paper's (50 / 70) or a
+   grid step from it; contradicted: none is (also when the only one allowed is "none":
+   some R0 above the paper's is shown not to converge); otherwise inconclusive. A
+   scenario with fewer than MIN_R0_VALUES values of R0 is not judged.
 """
 
 from __future__ import annotations
@@ -36,7 +42,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from analysis.verdicts import CONTRADICTED, INCONCLUSIVE, SUPPORTED, summarize_claim, t_interval
+from .verdicts import CONTRADICTED, INCONCLUSIVE, SUPPORTED, summarize_claim, t_interval
 
 BLOCKS = 10
 """Blocks a training curve is cut into (100 episodes each at the paper's protocol)."""
@@ -137,6 +143,41 @@ def settle(rows: Sequence[dict], n_evaders: int) -> dict:
     }
 
 
+def _long_enough(p) -> bool:
+    """Every run of the point has both reward curves, of at least BLOCKS episodes (a
+    shorter one is left out of the reward rules; `verdicts.not_judged` says so)."""
+    return all(
+        len(r["train"].get(side) or ()) >= BLOCKS
+        for r in p.rows
+        for side in ("pursuer_reward", "evader_reward")
+    )
+
+
+def _converges(p) -> bool | None:
+    """Rule 3 on one R0 cell: True (the pursuers' reward rises and settles), False (it
+    falls, or still moves after T), None (neither shown)."""
+    rising = _sign(rise(p.rows)["pursuer_change_ci95"])
+    settled = settle(p.rows, p.n_evaders)["verdict"]
+    if rising == 1 and settled == SUPPORTED:
+        return True
+    if rising == -1 or settled == CONTRADICTED:
+        return False
+    return None
+
+
+def _thresholds(values: Sequence, state: Sequence[bool | None]) -> list:
+    """The thresholds (smallest R0 from which every larger one converges; None: no R0
+    does) that the R0 `values` allow, given each one's state (True, False, None:
+    undetermined, which may go either way)."""
+    allowed = []
+    for i in range(len(values) + 1):
+        above = all(s is not False for s in state[i:])
+        below = i == 0 or state[i - 1] is not True
+        if above and below:
+            allowed.append(values[i] if i < len(values) else None)
+    return allowed
+
+
 def _panel(p, **stats) -> dict:
     return {
         "setting": p.setting,
@@ -153,6 +194,7 @@ def _claim(name: str, panels: list[dict]) -> dict:
 def reward_verdicts(pts) -> dict:
     """The three claims on the points of the effectiveness and r0 experiments."""
     out: dict[str, dict] = {}
+    pts = [p for p in pts if p.experiment not in ("effectiveness", "r0") or _long_enough(p)]
     teams = sorted(
         (p for p in pts if p.experiment == "effectiveness"),
         key=lambda p: (p.setting, p.scenario, p.n_evaders, p.n_pursuers),
@@ -172,31 +214,28 @@ def reward_verdicts(pts) -> dict:
             )
             if len(items) < MIN_R0_VALUES:
                 continue  # e.g. the R0 = 100 cell a delay sweep holds: no threshold to find
-            converged = []
-            for p in items:
-                ok = _sign(rise(p.rows)["pursuer_change_ci95"]) == 1
-                ok = ok and settle(p.rows, p.n_evaders)["verdict"] == SUPPORTED
-                converged.append(bool(ok))
+            state = [_converges(p) for p in items]
             values = [p.x for p in items]
-            threshold = None
-            for i in range(len(values)):
-                if all(converged[i:]):
-                    threshold = values[i]
-                    break
+            allowed = _thresholds(values, state)
             paper = PAPER_R0_THRESHOLD.get(scenario)
             step = min(np.diff(values)) if len(values) > 1 else 0
-            verdict = (
-                SUPPORTED
-                if threshold is not None and paper is not None and abs(threshold - paper) <= step
-                else CONTRADICTED
-            )
+
+            near = [v is not None and paper is not None and abs(v - paper) <= step for v in allowed]
+            if all(near):
+                verdict = SUPPORTED
+            elif not any(near):
+                verdict = CONTRADICTED
+            else:
+                verdict = INCONCLUSIVE
             panels.append(
                 {
                     "setting": setting,
                     "scenario": scenario,
                     "team": f"{items[0].n_pursuers}P/{items[0].n_evaders}E",
-                    "converged_r0": [v for v, c in zip(values, converged) if c],
-                    "threshold": threshold,
+                    "converged_r0": [v for v, c in zip(values, state) if c is True],
+                    "not_converged_r0": [v for v, c in zip(values, state) if c is False],
+                    "threshold": allowed[0] if len(allowed) == 1 else None,
+                    "thresholds_allowed": allowed,
                     "paper_threshold": paper,
                     "seeds": min(len(p.rows) for p in items),
                     "verdict": verdict,

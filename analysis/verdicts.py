@@ -18,8 +18,14 @@ figures: a setting, a start scenario and a team. Rules, per panel:
    give different verdicts, the claim says so (`intervals_agree: false`).
 2. "More pursuers soften the effect of delay" (Figs. 9-10): per scenario and evader
    count, the least-squares slope of success on tau for the largest team minus that of
-   the smallest. supported: the interval of the difference lies above 0 (the larger
-   team loses less success per step of delay); contradicted: below 0.
+   the smallest, and for each team minus that of the next smaller one. A comparison
+   whose shallower curve falls to FLOOR (0.1) or below at some tau is at the floor and
+   counts as no sign: that curve is shallow because it had little left to lose, not
+   because its team softened the delay. supported: the largest-minus-smallest
+   difference's interval lies above 0, off the floor, and no next-team comparison lies
+   below 0 (no added pursuer steepens the decline); contradicted: the same with the
+   sides swapped; otherwise inconclusive. The panel lists every team's slope and lowest
+   success (`slopes`, `lowest`) and the next-team comparisons (`next_team`).
 3. "Success peaks at an interior radius" (Figs. 11-12, rc = rd / 2 in {5, ..., 25}):
    supported when some interior rd has a success rate above both end points, each
    difference with its interval above 0 (the interior rc values 10, 15, 20 are 1/10
@@ -55,7 +61,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from analysis.experiments import x_key
+from .experiments import EXPERIMENTS, x_key
 
 SUPPORTED, CONTRADICTED, INCONCLUSIVE, MIXED = "supported", "contradicted", "inconclusive", "mixed"
 CLAIMS = {
@@ -76,6 +82,11 @@ _STEPS_RHO = (
     "below 0, the steps rise with tau."
 )
 TABLE_NOTES = {
+    "pursuers_soften_delay": "difference: success per step of tau of the largest team minus "
+    "the smallest's (slope_large - slope_small); slopes and lowest: every team's slope and "
+    "lowest success, smallest team first; next_team: each team's slope minus the next smaller "
+    "team's, 'floor' where the shallower of the two curves falls to 0.1 or below (no sign: "
+    "rule 2); floored: the same for the largest-minus-smallest difference.",
     "delay_steps_rise": _STEPS_RHO,
     "delay_steps_rise_pooled": _STEPS_RHO,
     "radius_steps_valley": "values are *minus* the mean steps at each radius (fewer steps "
@@ -158,17 +169,59 @@ def _at(curve: tuple, xs: Sequence) -> tuple:
     return list(xs), np.asarray(est)[idx], np.asarray(reps)[:, idx]
 
 
-def softening(x: Sequence[float], small: tuple, large: tuple) -> dict:
-    """Claim 2: slope(large team) - slope(small team); each team (est (n,), reps (B, n))."""
-    d = float(slope(x, np.asarray(large[0])[None])[0] - slope(x, np.asarray(small[0])[None])[0])
-    d_reps = slope(x, large[1]) - slope(x, small[1])
-    ci = interval(d_reps)
-    verdict = verdict_of(ci, 1)
+FLOOR = 0.1
+"""Rule 2: a curve whose success falls to this or below at some tau is at the floor: its
+slope is bounded by how little it had left to lose, so a comparison in which it is the
+shallower curve does not tell a softening from a floor."""
+
+
+def _pair(x: Sequence[float], small: tuple, large: tuple) -> dict:
+    """slope(large team) - slope(small team) with its interval; each team (est (n,),
+    reps (B, n)); `floored` when the shallower of the two curves reaches FLOOR."""
+    s_small = float(slope(x, np.asarray(small[0])[None])[0])
+    s_large = float(slope(x, np.asarray(large[0])[None])[0])
+    ci = interval(slope(x, large[1]) - slope(x, small[1]))
+    shallower = large if s_large >= s_small else small
+    floored = bool(np.min(shallower[0]) <= FLOOR)
     return {
-        "slope_small": float(slope(x, np.asarray(small[0])[None])[0]),
-        "slope_large": float(slope(x, np.asarray(large[0])[None])[0]),
-        "difference": d,
+        "slope_small": s_small,
+        "slope_large": s_large,
+        "difference": s_large - s_small,
         "difference_ci95": ci,
+        "floored": floored,
+        "sign": 0 if floored else sign_of(ci),
+    }
+
+
+def softening(x: Sequence[float], teams: Sequence[tuple]) -> dict:
+    """Claim 2 on the curves of 2 or more team sizes (sorted by size), each (est (n,),
+    reps (B, n)) at the tau values `x`: the largest team against the smallest, and each
+    team against the next larger one."""
+    ends = _pair(x, teams[0], teams[-1])
+    steps = [_pair(x, a, b) for a, b in zip(teams, teams[1:])]
+    signs = {s["sign"] for s in steps}
+    if ends["sign"] == 1 and -1 not in signs:
+        verdict = SUPPORTED
+    elif ends["sign"] == -1 and 1 not in signs:
+        verdict = CONTRADICTED
+    else:
+        verdict = INCONCLUSIVE
+    return {
+        "slope_small": ends["slope_small"],
+        "slope_large": ends["slope_large"],
+        "difference": ends["difference"],
+        "difference_ci95": ends["difference_ci95"],
+        "floored": ends["floored"],
+        "slopes": [round(float(slope(x, np.asarray(t[0])[None])[0]), 4) for t in teams],
+        "lowest": [round(float(np.min(t[0])), 4) for t in teams],
+        "next_team": [
+            {
+                "difference": round(s["difference"], 4),
+                "difference_ci95": [round(v, 4) for v in s["difference_ci95"]],
+                "floored": s["floored"],
+            }
+            for s in steps
+        ],
         "verdict": verdict,
     }
 
@@ -387,19 +440,18 @@ def all_verdicts(pts) -> dict:
             teams = sorted(k[2] for k in delay if k[:2] == (setting, scenario) and k[2][1] == ne)
             if len(teams) < 2:
                 continue
-            small = delay[(setting, scenario, teams[0])]
-            large = delay[(setting, scenario, teams[-1])]
+            curves = [delay[(setting, scenario, team)] for team in teams]
             # a grid still running may hold more tau values for one team: compare the shared
-            common = [x for x in small[0] if x in set(large[0])]
+            common = [x for x in curves[0][0] if all(x in set(c[0]) for c in curves[1:])]
             if len(common) < 2:
                 continue
-            small, large = (_at(curve, common) for curve in (small, large))
-            stats = softening(common, small[1:], large[1:])
+            stats = softening(common, [_at(curve, common)[1:] for curve in curves])
             soft.append(
                 {
                     "setting": setting,
                     "scenario": scenario,
                     "team": f"{teams[0][0]}P vs {teams[-1][0]}P against {ne}E",
+                    "teams": "/".join(f"{team[0]}P" for team in teams),
                     **stats,
                 }
             )
@@ -426,6 +478,144 @@ def all_verdicts(pts) -> dict:
     base = baselines(pts)
     if base:
         out["baselines"] = base
+    cross = crossplay_comparison(pts)
+    if cross:
+        out["crossplay"] = cross
+    return out
+
+
+REPORTS = ("baselines", "crossplay")
+"""Entries of the verdicts that are comparisons, not claims of the paper (no per-setting
+verdict)."""
+CROSSPLAY_PAIRS = {
+    "pursuers": (
+        "rule-vs-learned",
+        "learned pursuers minus rule pursuers, against the learned evader",
+    ),
+    "evader": (
+        "learned-vs-rule",
+        "learned pursuers against the learned evader minus against the rule evader",
+    ),
+}
+"""The two cross-play comparisons per panel: the test success minus a pairing's."""
+
+
+def crossplay_comparison(pts) -> dict | None:
+    """What the learning adds over the rule policy, from the cross-play games of the same
+    runs: per experiment and panel (setting, scenario, team), the test success (both sides
+    learned) minus the rule pursuers' against the learned evader (`pursuers`: below 0,
+    the learned pursuers do worse than the rule), and minus the learned pursuers' against
+    the rule evader (`evader`: above 0, the rule evader is harder prey than the learned
+    one). Each: the mean over the panel's points with its interval (the paired bootstrap
+    replicates of `analysis/aggregate.py`), and how many points' own intervals lie below
+    and above 0."""
+    rows = []
+    for (setting, scenario, team), items in _panels_of_all(pts):
+        experiment = items[0].experiment
+        entry = {
+            "experiment": experiment,
+            "setting": setting,
+            "scenario": scenario,
+            "team": f"{team[0]}P/{team[1]}E",
+        }
+        for name, (key, _) in CROSSPLAY_PAIRS.items():
+            here = [p for p in items if key in p.crossplay_reps]
+            if not here:
+                continue
+            est = np.array([p.success - p.crossplay(key) for p in here])
+            reps = np.stack([p.success_reps - p.crossplay_reps[key] for p in here], axis=1)
+            signs = [sign_of(interval(reps[:, i])) for i in range(len(here))]
+            ci = interval(reps.mean(1))
+            entry[name] = {
+                "points": len(here),
+                "mean": round(float(est.mean()), 4),
+                "mean_ci95": [round(v, 4) for v in ci],
+                "lowest": round(float(est.min()), 4),
+                "highest": round(float(est.max()), 4),
+                "points_below_0": signs.count(-1),
+                "points_above_0": signs.count(1),
+            }
+        if any(name in entry for name in CROSSPLAY_PAIRS):
+            rows.append(entry)
+    if not rows:
+        return None
+    return {"claim": "what the learning adds over the rule policy (cross-play)", "rows": rows}
+
+
+EXPERIMENT_CLAIMS = {
+    "delay": (
+        "delay_monotone",
+        "delay_monotone_pooled",
+        "pursuers_soften_delay",
+        "delay_steps_rise",
+        "delay_steps_rise_pooled",
+    ),
+    "radius": ("radius_interior_peak", "radius_steps_valley"),
+    "ratio": ("ratio_up_down_up",),
+    "effectiveness": ("rewards_rise", "rewards_settle"),
+    "r0": ("r0_threshold",),
+    "baselines": ("baselines",),
+    "loss": ("loss_monotone", "stale_helps"),
+    "loss_stale": ("loss_stale_monotone", "stale_helps"),
+    "jitter": ("jitter_hurts",),
+    "mixed_team": ("mixed_team_better",),
+}
+"""The verdict entries each experiment's points feed (rules here, in
+`analysis/reward_curves.py` and in `analysis/channel.py`)."""
+MIN_X = {"delay": 3, "radius": 3, "ratio": 4, "loss": 3, "loss_stale": 3}
+"""The x values a panel needs to be judged (a trend, a peak, up-down-up)."""
+
+
+def not_judged(pts, claims: dict) -> list[str]:
+    """Why an experiment whose points are in `pts` got no judged panel in `claims`: one
+    line per such experiment (none when every experiment was judged)."""
+    from .reward_curves import BLOCKS, MIN_R0_VALUES
+
+    out = []
+    for experiment in sorted({p.experiment for p in pts}):
+        names = EXPERIMENT_CLAIMS.get(experiment, ())
+        if any(claims.get(n, {}).get("panels") or claims.get(n, {}).get("rows") for n in names):
+            continue
+        items = [p for p in pts if p.experiment == experiment]
+        panels = _panels(items, experiment)
+        axis = EXPERIMENTS.get(experiment, {}).get("x") or "x"
+        values = sorted({len(ps) for _, ps in panels})
+        if experiment in ("effectiveness", "r0"):
+            episodes = sorted(
+                {len(r["train"].get("pursuer_reward") or ()) for p in items for r in p.rows}
+            )
+            if episodes[0] < BLOCKS:
+                out.append(
+                    f"{experiment}: training curves of {'/'.join(map(str, episodes))} "
+                    f"episode(s), fewer than the {BLOCKS} blocks the reward rules cut a curve into"
+                )
+                continue
+        if experiment in MIN_X or experiment == "r0":
+            need = MIN_X.get(experiment, MIN_R0_VALUES)
+            xs = sorted({p.x for p in items}, key=x_key)
+            shown = ", ".join(str(x) for x in xs)
+            unit = "R0" if experiment == "r0" else axis
+            out.append(
+                f"{experiment}: no panel has the {need} {unit} values its rule needs "
+                f"({len(panels)} panel(s) with {'/'.join(map(str, values))} value(s); "
+                f"{unit} = {shown})"
+            )
+            continue
+        if experiment == "jitter":
+            out.append("jitter: no panel holds the fixed delay beside a jittery one")
+            continue
+        if experiment == "mixed_team":
+            out.append("mixed_team: no panel holds a uniform team beside a mixed one")
+            continue
+        out.append(f"{experiment}: its {len(items)} point(s) give no panel of its rules")
+    return out
+
+
+def _panels_of_all(pts) -> list[tuple[tuple, list]]:
+    """`_panels` of every experiment with points, in experiment order."""
+    out = []
+    for experiment in sorted({p.experiment for p in pts}):
+        out += _panels(pts, experiment)
     return out
 
 
@@ -464,10 +654,26 @@ def _ci(ci) -> str:
     return f"[{ci[0]:.3f}, {ci[1]:.3f}]"
 
 
+def _next_team(items: list[dict]) -> str:
+    return "; ".join(
+        f"{d['difference']:+.3f} {_ci(d['difference_ci95'])}" + (" floor" if d["floored"] else "")
+        for d in items
+    )
+
+
+_CELL_FORMATS = {
+    "slopes": lambda v: ", ".join(f"{s:+.3f}" for s in v),
+    "lowest": lambda v: ", ".join(f"{s:.2f}" for s in v),
+    "next_team": _next_team,
+    "floored": lambda v: "yes" if v else "no",
+}
+"""How verdicts.md writes the panel statistics that are lists or flags."""
+
+
 def short_lines(claims: dict) -> list[str]:
     lines = []
     for name, c in claims.items():
-        if name == "baselines":
+        if name in REPORTS:
             continue
         for setting, s in c["per_setting"].items():
             counts = ", ".join(f"{k} {v}" for k, v in s["counts"].items())
@@ -484,7 +690,7 @@ def markdown(claims: dict, meta: dict) -> str:
     lines += ["", "| claim | setting | verdict | panels: supported / contradicted / inconclusive |"]
     lines.append("|---|---|---|---|")
     for name, c in claims.items():
-        if name == "baselines":
+        if name in REPORTS:
             continue
         for setting, s in c["per_setting"].items():
             k = s["counts"]
@@ -492,8 +698,17 @@ def markdown(claims: dict, meta: dict) -> str:
                 f"| {c['claim']} | {setting} | **{s['verdict']}** | "
                 f"{k[SUPPORTED]} / {k[CONTRADICTED]} / {k[INCONCLUSIVE]} |"
             )
+    reasons = meta.get("not_judged", [])
+    if not any(name not in REPORTS for name in claims):
+        lines += [
+            "",
+            "No verdict: no claim has a panel in these rows"
+            + (": " + "; ".join(reasons) + "." if reasons else "."),
+        ]
+    elif reasons:
+        lines += ["", "Not judged: " + "; ".join(reasons) + "."]
     for name, c in claims.items():
-        if name == "baselines":
+        if name in REPORTS:
             continue
         lines += ["", f"## {c['claim']}", ""]
         panels = c["panels"]
@@ -516,7 +731,9 @@ def markdown(claims: dict, meta: dict) -> str:
             cells = []
             for k in stat_keys:
                 v = p[k]
-                if k == "seed_means":
+                if k in _CELL_FORMATS:
+                    cells.append(_CELL_FORMATS[k](v))
+                elif k == "seed_means":
                     per = ", ".join(f"{r:+.2f}" for r in v["rho"])
                     ci = "-" if v["rho_ci95"] is None else _ci(v["rho_ci95"])
                     cells.append(f"per seed {per}; t interval {ci}: {v['verdict']}")
@@ -548,6 +765,41 @@ def markdown(claims: dict, meta: dict) -> str:
             lines.append(
                 f"| {r['setting']} | {r['scenario']} | {r['pursuer_policy']} | {r['seeds']} | "
                 f"{r['success']:.3f} {_ci(r['success_ci95'])} | {r['mean_steps']:.1f} | {diff} |"
+            )
+    if "crossplay" in claims:
+        lines += ["", "## What the learning adds over the rule policy (cross-play)", ""]
+        lines.append(
+            "Per panel, the test success (both sides learned) minus a cross-play game's on "
+            "the same runs, the mean over the panel's points with its 95% interval, the "
+            "lowest and highest point, and how many points' own intervals lie below / above "
+            "0. *learned - rule pursuers*: the test minus the rule pursuers' success against "
+            "the learned evader (below 0: the rule pursuers do better). *learned - rule "
+            "evader*: the test minus the learned pursuers' success against the rule evader "
+            "(above 0: the rule evader is harder prey than the learned one)."
+        )
+        lines += [
+            "",
+            "| experiment | setting | scenario | team | learned - rule pursuers [95% CI] "
+            "| range | points below / above 0 | learned - rule evader [95% CI] | range "
+            "| points below / above 0 |",
+            "|---|---|---:|---|---:|---:|---:|---:|---:|---:|",
+        ]
+        for r in claims["crossplay"]["rows"]:
+            cells = []
+            for name in CROSSPLAY_PAIRS:
+                d = r.get(name)
+                if d is None:
+                    cells += ["-", "-", "-"]
+                    continue
+                cells += [
+                    f"{d['mean']:+.3f} {_ci(d['mean_ci95'])}",
+                    f"{d['lowest']:+.3f} to {d['highest']:+.3f}",
+                    f"{d['points_below_0']} / {d['points_above_0']} of {d['points']}",
+                ]
+            lines.append(
+                f"| {r['experiment']} | {r['setting']} | {r['scenario']} | {r['team']} | "
+                + " | ".join(cells)
+                + " |"
             )
     lines.append("")
     return "\n".join(lines)

@@ -612,3 +612,199 @@ def test_two_cells_at_one_point_of_a_figure_are_refused_naming_what_differs():
     other["run"]["train_episodes"] = 1000  # the synthetic rows leave it out
     with pytest.raises(ValueError, match=r"one point of the .* figure .*run\.train_episodes"):
         aggregate.points([*rows, other])
+
+
+# -- rows that say no more than they hold ------------------------------------------------
+def _sweep_folder(path: Path, rows) -> Path:
+    (path / "rows").mkdir(parents=True)
+    for row in rows:
+        name = f"{row['cell_id']}-s{row['seed']}.json".replace(" ", "").replace(",", "_")
+        (path / "rows" / name).write_text(json.dumps(row))
+    return path
+
+
+def test_a_row_missing_a_field_or_holding_nan_names_its_file_and_field(tmp_path):
+    rows = curve_rows("delay", "tau", TAUS[:3], [0.9, 0.8, 0.7], seeds=1)
+    del rows[1]["test"]
+    sweep = _sweep_folder(tmp_path / "sweep", rows)
+    (bad,) = [p for p in (sweep / "rows").iterdir() if "test" not in json.loads(p.read_text())]
+    with pytest.raises(SystemExit) as err:
+        aggregate.main([str(sweep), "--out", str(tmp_path / "o")])
+    message = str(err.value)
+    assert message.startswith(f"error: {bad}: no field 'test'") and "\n" not in message
+    rows = curve_rows("delay", "tau", TAUS[:3], [0.9, 0.8, 0.7], seeds=1)
+    rows[2]["test"]["success_rate"] = float("nan")
+    src = tmp_path / "rows.jsonl.gz"
+    aggregate.write_rows(src, rows)
+    with pytest.raises(SystemExit, match=rf"error: {src}: row 3: test.success_rate is NaN: "):
+        aggregate.main([str(src), "--out", str(tmp_path / "o2")])
+    for path, value, said in (
+        ("test.mean_steps", None, "test.mean_steps is None: expected a number >= 0"),
+        ("test.episodes", 0, "test.episodes is 0: expected an integer >= 1"),
+        ("run.env", None, r"no field 'run.env' \(the analysis reads run.env.scenario\)"),
+        ("train.pursuer_reward", [1.0, float("nan")], "train.pursuer_reward is a list of 2"),
+    ):
+        row = make_row("delay", "tau", 1, 0.5, 0)
+        *parents, name = path.split(".")
+        where = row
+        for key in parents:
+            where = where[key]
+        if value is None and name == "env":
+            del where[name]
+        else:
+            where[name] = value
+        with pytest.raises(ValueError, match=f"here: {said}"):
+            aggregate.check_row(row, "here")
+
+
+def test_no_interval_of_mean_steps_goes_below_one_step():
+    """Short episodes with a wide spread: a normal draw of the mean would go below 0; the
+    bootstrap draws lie in [1, max_steps], so the interval does too."""
+    rows = [make_row("delay", "tau", 1, 0.9, s) for s in range(3)]
+    for row in rows:
+        row["test"].update(episodes=4, mean_steps=3.0, steps_sd=60.0)
+    (p,) = boot(rows)
+    lo, hi = p.ci("steps")
+    assert 1.0 <= lo < p.steps < hi <= 150
+    assert aggregate.table([p])[0]["steps_lo"] >= 1.0
+
+
+def test_softening_is_not_supported_when_a_middle_team_steepens_the_decline():
+    """1 and 3 pursuers soften (3 declines less than 1) but 2 declines more steeply than
+    both: an added pursuer steepened the decline, so the claim is not supported."""
+    rows = curve_rows("delay", "tau", TAUS, np.linspace(0.9, 0.4, 10), team=(1, 1))
+    rows += curve_rows("delay", "tau", TAUS, np.linspace(0.95, 0.2, 10), team=(2, 1))
+    rows += curve_rows("delay", "tau", TAUS, np.linspace(0.98, 0.6, 10), team=(3, 1))
+    (panel,) = verdicts.all_verdicts(boot(rows))["pursuers_soften_delay"]["panels"]
+    assert panel["teams"] == "1P/2P/3P" and panel["difference_ci95"][0] > 0
+    assert panel["slopes"] == pytest.approx([-0.5 / 9, -0.75 / 9, -0.38 / 9], abs=1e-4)
+    first, second = panel["next_team"]
+    assert first["difference_ci95"][1] < 0 < second["difference_ci95"][0]
+    assert panel["verdict"] == "inconclusive"
+    # every added pursuer softens: supported
+    rows = curve_rows("delay", "tau", TAUS, np.linspace(0.9, 0.2, 10), team=(1, 1))
+    rows += curve_rows("delay", "tau", TAUS, np.linspace(0.95, 0.5, 10), team=(2, 1))
+    rows += curve_rows("delay", "tau", TAUS, np.linspace(0.98, 0.8, 10), team=(3, 1))
+    (panel,) = verdicts.all_verdicts(boot(rows))["pursuers_soften_delay"]["panels"]
+    assert panel["verdict"] == "supported" and not panel["floored"]
+
+
+def test_a_shallower_curve_at_the_floor_neither_supports_nor_contradicts_softening():
+    """Two pursuers start low and reach 0 (the floor), four start high and fall further:
+    the larger team loses more per step of tau, but the small team's slope is bounded by
+    how little it had to lose, so that is not a contradiction."""
+    rows = curve_rows("delay", "tau", TAUS, np.linspace(0.45, 0.0, 10), team=(2, 2))
+    rows += curve_rows("delay", "tau", TAUS, np.linspace(0.9, 0.1, 10), team=(4, 2))
+    (panel,) = verdicts.all_verdicts(boot(rows))["pursuers_soften_delay"]["panels"]
+    assert panel["difference_ci95"][1] < 0 and panel["lowest"][0] <= verdicts.FLOOR
+    assert panel["floored"] and panel["verdict"] == "inconclusive"
+    # the same slopes off the floor: contradicted
+    rows = curve_rows("delay", "tau", TAUS, np.linspace(0.95, 0.5, 10), team=(2, 2))
+    rows += curve_rows("delay", "tau", TAUS, np.linspace(0.95, 0.15, 10), team=(4, 2))
+    (panel,) = verdicts.all_verdicts(boot(rows))["pursuers_soften_delay"]["panels"]
+    assert not panel["floored"] and panel["verdict"] == "contradicted"
+
+
+def test_crossplay_games_get_paired_intervals_and_a_comparison_with_the_rule_pursuers(tmp_path):
+    rows = []
+    for seed in (0, 1, 2):
+        for tau in (1, 5, 10):
+            row = make_row("delay", "tau", tau, 0.5, seed)
+            row["crossplay"] = {
+                "learned-vs-rule": {"success_rate": 0.5, "episodes": 500},
+                "rule-vs-learned": {"success_rate": 0.7, "episodes": 500},
+            }
+            rows.append(row)
+    pts = boot(rows, 500)
+    for p in pts:
+        assert sorted(p.crossplay_reps) == ["learned-vs-rule", "rule-vs-learned"]
+        lo, hi = p.ci("rule-vs-learned")
+        assert lo < 0.7 < hi and hi - lo < 0.2
+    # the test's replicates are those of rows without cross-play
+    plain = boot([{**r, "crossplay": {}} for r in rows], 500)
+    assert all(np.array_equal(a.success_reps, b.success_reps) for a, b in zip(pts, plain))
+    claims = verdicts.all_verdicts(pts)
+    (entry,) = claims["crossplay"]["rows"]
+    assert entry["pursuers"]["mean"] == pytest.approx(-0.2)
+    assert entry["pursuers"]["mean_ci95"][1] < 0 and entry["pursuers"]["points_below_0"] == 3
+    assert entry["evader"]["mean"] == pytest.approx(0.0) and entry["evader"]["points_below_0"] == 0
+    text = verdicts.markdown(claims, {"rows": 9, "bootstrap_replicates": 500, "bootstrap_seed": 1})
+    assert "## What the learning adds over the rule policy (cross-play)" in text
+    assert "| delay | walled-halfplane | 1 | 2P/1E | -0.200 [" in text
+    assert not any(line.startswith("crossplay") for line in verdicts.short_lines(claims))
+    # every game of the cross-play figure has its own line style and marker
+    from analysis import figures
+
+    styles = [(style, marker) for _, style, marker, _ in figures.CROSSPLAY_STYLE.values()]
+    assert len(set(styles)) == len(styles)
+    assert figures._offsets([1, 5, 10], 3).tolist() == pytest.approx([-0.6, 0.0, 0.6])
+
+
+def test_a_verdicts_table_left_empty_says_why(tmp_path):
+    """A quick sweep's rows: two tau values a panel, 4-episode training curves."""
+    rows = curve_rows("delay", "tau", [1, 10], [0.9, 0.5], seeds=1)
+    short = curve_rows("effectiveness", None, [None], [0.5], seeds=2, team=(3, 2))
+    for row in short:
+        row["train"].update(episodes=4, pursuer_reward=[0.0] * 4, evader_reward=[0.0] * 4)
+    src = tmp_path / "rows.jsonl.gz"
+    aggregate.write_rows(src, rows + short)
+    aggregate.main([str(src), "--out", str(tmp_path / "out"), "--bootstrap", "100", "--no-figures"])
+    text = (tmp_path / "out" / "verdicts.md").read_text()
+    assert "No verdict: no claim has a panel in these rows: " in text
+    assert "delay: no panel has the 3 tau values its rule needs" in text
+    assert "tau = 1, 10" in text
+    assert "effectiveness: training curves of 4 episode(s), fewer than the 10 blocks" in text
+    meta = json.loads((tmp_path / "out" / "verdicts.json").read_text())["meta"]
+    assert len(meta["not_judged"]) == 2
+    # judged rows list nothing there
+    aggregate.write_rows(src, curve_rows("delay", "tau", TAUS[:3], [0.9, 0.8, 0.7], seeds=1))
+    aggregate.main([str(src), "--out", str(tmp_path / "ok"), "--bootstrap", "100", "--no-figures"])
+    assert "No verdict" not in (tmp_path / "ok" / "verdicts.md").read_text()
+    assert json.loads((tmp_path / "ok" / "verdicts.json").read_text())["meta"]["not_judged"] == []
+
+
+# -- crs-mujoco analyze -----------------------------------------------------------------------
+def _analyze_parser():
+    import argparse
+
+    from crs_mujoco.cli import analyze
+
+    parser = argparse.ArgumentParser(prog="crs-mujoco")
+    analyze.add_parser(parser.add_subparsers(dest="command", required=True))
+    return parser
+
+
+def test_crs_mujoco_analyze_takes_the_arguments_of_python_m_analysis(tmp_path, capsys):
+    src = tmp_path / "rows.jsonl.gz"
+    aggregate.write_rows(src, curve_rows("delay", "tau", TAUS[:3], [0.9, 0.8, 0.7], seeds=1))
+    argv = [str(src), "--out", str(tmp_path / "a"), "--bootstrap", "150", "--seed", "2"]
+    args = _analyze_parser().parse_args(["analyze", *argv, "--no-figures"])
+    assert args.func(args) == tmp_path / "a"
+    assert "3 rows, 3 cells x experiments" in capsys.readouterr().out
+    aggregate.main([*argv[:1], "--out", str(tmp_path / "b"), *argv[3:], "--no-figures"])
+    for name in ("table.csv", "verdicts.md"):
+        assert (tmp_path / "a" / name).read_text() == (tmp_path / "b" / name).read_text()
+    args = _analyze_parser().parse_args(["analyze", str(src), "--out", "x", "--bootstrap", "5"])
+    with pytest.raises(SystemExit, match="error: --bootstrap=5 must be >= 100"):
+        args.func(args)
+
+
+def test_an_install_without_the_analysis_package_says_how_to_get_it(monkeypatch):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "crs_mujoco.analysis", None)
+    args = _analyze_parser().parse_args(["analyze", "runs", "--out", "x"])
+    with pytest.raises(SystemExit, match="the analysis is not installed.*pip install -e ."):
+        args.func(args)
+
+
+def test_the_analysis_imports_itself_relatively():
+    """The same modules run as `analysis` (a clone) and `crs_mujoco.analysis` (the wheel)."""
+    import importlib
+    import re
+
+    for path in sorted((Path(__file__).parents[1] / "analysis").glob("*.py")):
+        text = path.read_text()
+        assert not re.search(r"^\s*(from|import) analysis\b", text, re.M), path.name
+        if path.stem != "__main__":
+            importlib.import_module(f"crs_mujoco.analysis.{path.stem}")

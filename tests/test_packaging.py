@@ -1,8 +1,8 @@
 """The package as users install it: a wheel that works from any folder, and its entry points.
 
 The wheel test builds a wheel from this checkout, installs it into a fresh virtualenv
-and runs `rollout`, a tiny `train`, `sweep --quick`, the PettingZoo env and
-`python -m crs_mujoco` from a folder outside the repository. The fresh virtualenv sees
+and runs `rollout`, a tiny `train`, `sweep --quick`, `analyze` on that sweep's rows,
+the PettingZoo env and `python -m crs_mujoco` from a folder outside the repository. The fresh virtualenv sees
 the test environment's site-packages through a `.pth` line, so that the heavy
 dependencies (torch, MuJoCo) are not installed twice; crs_mujoco itself comes from the
 wheel alone (the test checks where it is imported from, and that every dependency the
@@ -17,6 +17,7 @@ import subprocess
 import sys
 import sysconfig
 import tomllib
+import zipfile
 from pathlib import Path
 
 import pytest
@@ -46,16 +47,25 @@ raise SystemExit(1 if bad else 0)
 
 
 def test_every_package_of_the_source_tree_is_listed_for_the_wheel():
-    listed = set(
-        tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"]
-    )
+    setuptools = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
+    listed = set(setuptools["packages"])
     found = {
         ".".join(p.parent.relative_to(ROOT).parts)
         for p in (ROOT / "crs_mujoco").rglob("__init__.py")
     }
     assert found <= listed, f"packages missing from pyproject.toml: {sorted(found - listed)}"
-    data = {"crs_mujoco.models", "crs_mujoco.presets", "crs_mujoco.layouts"}
-    assert listed - found == data, sorted(listed - found)
+    # the top-level folders mapped into the package: the data folders and the analysis
+    mapped = setuptools["package-dir"]
+    assert mapped == {
+        "crs_mujoco.models": "models",
+        "crs_mujoco.presets": "train",
+        "crs_mujoco.layouts": "foxglove",
+        "crs_mujoco.analysis": "analysis",
+    }
+    assert listed - found == set(mapped), sorted(listed - found)
+    # the analysis has no sub-package that the list would miss, and its results stay out
+    assert not [p for p in (ROOT / "analysis").rglob("__init__.py") if p.parent.name != "analysis"]
+    assert "crs_mujoco.analysis" not in setuptools["package-data"]
 
 
 def test_the_data_files_are_found_and_typed_marker_ships():
@@ -90,7 +100,7 @@ def test_a_wheel_installed_elsewhere_trains_sweeps_and_plays(tmp_path):
     source.mkdir()
     for name in ("pyproject.toml", "README.md", "LICENSE"):
         shutil.copy2(ROOT / name, source / name)
-    for folder in ("crs_mujoco", "models", "train", "foxglove"):
+    for folder in ("crs_mujoco", "models", "train", "foxglove", "analysis"):
         shutil.copytree(
             ROOT / folder, source / folder, ignore=shutil.ignore_patterns("__pycache__")
         )
@@ -111,6 +121,13 @@ def test_a_wheel_installed_elsewhere_trains_sweeps_and_plays(tmp_path):
         cwd=tmp_path,
     )
     (wheel,) = dist.glob("crs_mujoco-*.whl")
+    with zipfile.ZipFile(wheel) as whl:
+        names = whl.namelist()
+    assert (
+        "crs_mujoco/analysis/aggregate.py" in names
+        and "crs_mujoco/presets/walled_paper.toml" in names
+    )
+    assert not [n for n in names if n.startswith("crs_mujoco/analysis/results")]
     venv = tmp_path / "venv"
     subprocess.run([sys._base_executable, "-m", "venv", str(venv)], check=True)
     python = venv / "bin" / "python"
@@ -164,6 +181,12 @@ def test_a_wheel_installed_elsewhere_trains_sweeps_and_plays(tmp_path):
     assert (work / "run" / "policy.pt").is_file()
     run("sweep", "r0", "--quick", "--setting", "walled", "--quiet", "--out", "sweep")
     assert len(list((work / "sweep" / "rows").glob("*.json"))) == 4
+    # the analysis ships with the package: the sweep's rows, analysed from the wheel
+    out = run("analyze", "sweep", "--out", "analysis", "--bootstrap", "100")
+    assert "4 rows" in out
+    verdicts = (work / "analysis" / "verdicts.md").read_text()
+    assert "No verdict: no claim has a panel in these rows: r0: training curves of 4" in verdicts
+    assert (work / "analysis" / "figures" / "fig05_r0_walled-halfplane.png").is_file()
     play = (
         "import crs_mujoco; env = crs_mujoco.parallel_env(boundary='wall'); "
         "obs, info = env.reset(seed=0); "

@@ -76,13 +76,23 @@ def test_one_seed_or_noise_alone_is_inconclusive():
     assert rewards.rise(noise.rows)["verdict"] == INCONCLUSIVE
 
 
-def r0_points(converging_from: int, scenario: int):
+def r0_points(converging_from: int, scenario: int, below: str = "falling", above: str = "rising"):
+    """R0 = 10..120: from `converging_from` on curves that rise and settle (or `above`),
+    below it curves that fall ('falling': shown not to converge) or seeds that disagree
+    ('mixed': one settles early, one still rises at the end, one is noise: nothing is
+    shown either way)."""
+    shapes = {
+        "rising": lambda: [settles_at(-50, 50, 300) for _ in range(3)],
+        "falling": lambda: [settles_at(50, -50, 300) for _ in range(3)],
+        "mixed": lambda: [
+            settles_at(-50, 50, 300),
+            settles_at(-50, 50, 1000),
+            list(RNG.normal(0, 5, EPISODES)),
+        ],
+    }
     pts = []
     for r0 in range(10, 130, 10):
-        if r0 >= converging_from:
-            curves = [settles_at(-50, 50, 300) for _ in range(3)]
-        else:
-            curves = [list(RNG.normal(0, 5, EPISODES)) for _ in range(3)]
+        curves = shapes[above if r0 >= converging_from else below]()
         pts.append(point(curves, experiment="r0", x=r0, scenario=scenario))
     return pts
 
@@ -103,8 +113,45 @@ def test_the_r0_threshold_is_the_smallest_r0_from_which_every_larger_converges(
     out = rewards.reward_verdicts(r0_points(converging_from, scenario))["r0_threshold"]
     (panel,) = out["panels"]
     assert panel["threshold"] == converging_from
+    assert panel["thresholds_allowed"] == [converging_from]
     assert panel["paper_threshold"] == {1: 50, 2: 70}[scenario]
     assert panel["verdict"] == verdict
+
+
+def test_an_r0_not_shown_to_converge_is_not_shown_not_to():
+    """Seeds that disagree at every R0: neither rule is supported nor contradicted
+    anywhere, so any threshold (or none) is allowed: inconclusive, not contradicted (the
+    rule before made it 'contradicted: no R0 converges')."""
+    pts = r0_points(130, 1, below="mixed")
+    assert [rewards._converges(p) for p in pts] == [None] * 12
+    (panel,) = rewards.reward_verdicts(pts)["r0_threshold"]["panels"]
+    assert panel["converged_r0"] == [] and panel["not_converged_r0"] == []
+    assert panel["threshold"] is None
+    assert panel["thresholds_allowed"] == [*range(10, 130, 10), None]
+    assert panel["verdict"] == INCONCLUSIVE
+    # undetermined below the paper's R0 and converging from it: a lower threshold is
+    # still possible, so not supported either
+    (panel,) = rewards.reward_verdicts(r0_points(50, 1, below="mixed"))["r0_threshold"]["panels"]
+    assert panel["converged_r0"] == list(range(50, 130, 10))
+    assert panel["thresholds_allowed"] == [10, 20, 30, 40, 50]
+    assert panel["verdict"] == INCONCLUSIVE
+    # shown not to converge above the paper's R0 (70 in scenario 2), whatever the rest:
+    # contradicted
+    pts = r0_points(80, 2, below="mixed", above="falling")
+    (panel,) = rewards.reward_verdicts(pts)["r0_threshold"]["panels"]
+    assert panel["not_converged_r0"] == list(range(80, 130, 10))
+    assert panel["thresholds_allowed"] == [None]
+    assert panel["verdict"] == CONTRADICTED
+
+
+def test_thresholds_allowed_by_undetermined_r0():
+    t = rewards._thresholds
+    assert t([10, 20, 30], [False, True, True]) == [20]
+    assert t([10, 20, 30], [False, False, False]) == [None]
+    assert t([10, 20, 30], [None, True, True]) == [10, 20]
+    assert t([10, 20, 30], [True, None, True]) == [10, 30]
+    assert t([10, 20, 30], [None, None, None]) == [10, 20, 30, None]
+    assert t([10, 20, 30], [True, True, False]) == [None]
 
 
 def test_too_few_r0_values_are_not_judged():
