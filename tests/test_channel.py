@@ -442,3 +442,116 @@ def test_a_snapshot_restores_the_kept_reports_and_the_episode_goes_on_exactly():
     for a, b in zip(after, _run(resumed, moves[40:])):
         for x, y in zip(a, b):
             np.testing.assert_array_equal(x, y)
+
+
+# -- delays longer than the episode ---------------------------------------------------
+
+MAX_STEPS = 24
+
+
+def play(config, B=3, steps=3 * MAX_STEPS):
+    """Every output of `steps` steps of seeded random moves, as flat arrays."""
+    env = BatchedPursuit(config, B)
+    obs, info = env.reset(seed=[5, 6, 7][:B])
+    rng = np.random.default_rng(2)
+    out = [obs.pursuer, obs.evader, info["regime"], info["age"], env.state.history]
+    for _ in range(steps):
+        res = env.step(rng.integers(0, 9, (B, config.n_pursuers)), rng.integers(0, 13, (B, 1)))
+        out += [res.obs.pursuer, res.obs.evader, res.pursuer_reward, res.evader_reward]
+        out += [res.info["regime"], res.info["perceived_pos"], res.info["age"]]
+        out += [env.state.history]
+    return out
+
+
+def test_the_history_is_bounded_by_the_episode():
+    """tau=10**9 allocated a (B, 10**9 + 1, NE, 2) history (29.8 GiB): a delay longer
+    than the episode never arrives, so the history keeps max_steps + 1 positions."""
+    huge = EnvConfig(tau=10**9, max_steps=MAX_STEPS)
+    assert huge.history_len == MAX_STEPS + 1
+    geometric = EnvConfig(tau=3, tau_dist="geometric", tau_max=10**9, max_steps=MAX_STEPS)
+    assert geometric.history_len == MAX_STEPS + 1
+    for tau in (MAX_STEPS - 1, MAX_STEPS):
+        assert EnvConfig(tau=tau, max_steps=MAX_STEPS).history_len == tau + 1
+    assert batch_params([huge, EnvConfig(max_steps=200)], 2).history_len == MAX_STEPS + 1
+    env = BatchedPursuit(huge, 2)
+    env.reset(seed=0)
+    assert env.state.history.shape == (2, MAX_STEPS + 1, 1, 2)
+
+
+@pytest.mark.parametrize("tau", [MAX_STEPS - 1, MAX_STEPS, MAX_STEPS + 1, 10**9])
+def test_a_bounded_history_plays_as_the_full_one(tau, monkeypatch):
+    """At the thresholds: the bounded history gives what a history of tau + 1
+    positions gives (10**9 compared with max_steps + 7, which behaves alike: never
+    delayed), the last state's history aside when its length differs."""
+    full = min(tau, MAX_STEPS + 7)
+    config = EnvConfig(arena_size=(24, 24), tau=tau, max_steps=MAX_STEPS, scenario=2)
+    reference = dataclasses.replace(config, tau=full)
+    from crs_mujoco.game import params as params_module
+
+    params_module._uniform.cache_clear()
+    bounded = play(config)
+    with monkeypatch.context() as patch:
+        patch.setattr(EnvConfig, "history_len", property(lambda c: c.max_delay + 1))
+        params_module._uniform.cache_clear()
+        unbounded = play(reference)
+    params_module._uniform.cache_clear()
+    for a, b in zip(bounded, unbounded, strict=True):
+        if a.ndim == 4 and a.shape != b.shape:  # the histories themselves: what they hold
+            np.testing.assert_array_equal(a, b[:, : a.shape[1]])
+            continue
+        np.testing.assert_array_equal(a, b)
+    regimes = np.concatenate([x.ravel() for x in bounded if x.dtype == np.int8])
+    assert (regimes == DELAYED).any() == (tau <= MAX_STEPS)  # a delay of the episode arrives
+
+
+def test_geometric_delays_beyond_the_episode_play_as_a_cap_just_beyond_it():
+    """tau_max=10**9 under 'geometric': every delay longer than the episode is one that
+    never arrives, so the run equals the one capped at max_steps + 1."""
+    base = EnvConfig(arena_size=(24, 24), tau=6, tau_dist="geometric", max_steps=MAX_STEPS)
+    huge = play(dataclasses.replace(base, tau_max=10**9))
+    capped = play(dataclasses.replace(base, tau_max=MAX_STEPS + 1))
+    for a, b in zip(huge, capped, strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_a_snapshot_of_an_unbounded_history_restores_and_plays_on_exactly(monkeypatch):
+    """A checkpoint written before the history was bounded (tau + 1 slots for a delay
+    longer than the episode) is re-laid on restore: the run goes on as it would have."""
+    from crs_mujoco.game import params as params_module
+
+    configs = [
+        EnvConfig(arena_size=(40, 40), tau=40, max_steps=MAX_STEPS, scenario=2),
+        EnvConfig(arena_size=(40, 40), tau=3, max_steps=80, boundary="wall", rc=3, rd=12,
+                  scenario=2),
+        EnvConfig(arena_size=(40, 40), tau=30, tau_dist="geometric", tau_min=2, max_steps=50),
+    ]
+    rng = np.random.default_rng(4)
+    moves = [(rng.integers(0, 9, (3, 2)), rng.integers(0, 13, (3, 1))) for _ in range(90)]
+    for pa, _ in moves:  # env 1's pursuers hold still: its episode outlasts the snapshot
+        pa[1] = 8
+
+    def outputs(env, steps):
+        out = []
+        for pa, ea in steps:
+            res = env.step(pa, ea)
+            out += [res.obs.pursuer, res.pursuer_reward, res.info["regime"], res.info["age"]]
+        return out
+
+    with monkeypatch.context() as patch:  # the rule before the bound
+        patch.setattr(EnvConfig, "history_len", property(lambda c: c.max_delay + 1))
+        params_module._uniform.cache_clear()
+        old = BatchedPursuit(configs, 3)
+        old.reset(seed=[1, 2, 3])
+        outputs(old, moves[:60])
+        snap = old.snapshot()
+        expected = outputs(old, moves[60:])
+    params_module._uniform.cache_clear()
+    assert snap["state"].history.shape[1] == 91  # the geometric cap, 3 tau, + 1
+    assert snap["state"].t[1] >= 51  # env 1's slots differ between the two layouts
+    new = BatchedPursuit(configs, 3)
+    new.restore(snap)
+    assert new.state.history.shape[1] == 51  # env 2's max_steps + 1
+    got = outputs(new, moves[60:])
+    for a, b in zip(got, expected, strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert any((regime[1] == DELAYED).any() for regime in got[2::4])  # env 1 looked back

@@ -315,3 +315,78 @@ def test_obstacles_of_other_shapes_or_counts_are_refused():
     with pytest.raises(ValueError, match=r"obstacles\[0\]\[1\].radius=-1 is invalid"):
         PhysicalArenas(WALLED, 1, obstacles=[[BOXES[0], dict(BOXES[1], radius=-1)]])
     assert PhysicalArenas(WALLED, 1).sight_blocked().shape == (1, 2, 1)
+
+
+# -- scale ----------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("size", [(169, 169), (170, 170), (199, 199), (400, 30)])
+def test_arenas_of_every_size_build_and_step(size):
+    """An arena of 170 cells or more (199 reported) failed with KeyError 'block_0/env_0/top':
+    the camera's extent was written into a physical model, which has no camera."""
+    from crs_mujoco.sim.batched import BatchedPursuit
+
+    env = BatchedPursuit(EnvConfig(dynamics="physical", arena_size=size, rc=4, rd=8), 2)
+    env.reset(seed=0)
+    out = env.step(*env.rule_actions())
+    assert out.info["pursuer_pos"].shape == (2, 2, 2)
+
+
+def crowd(arenas: PhysicalArenas, rounds: int = 12) -> None:
+    """Drive every agent into the arena's south-west corner, into each other and the walls."""
+    n = arenas.config.n_agents
+    for _ in range(rounds):
+        arenas.step(np.full((arenas.num_envs, n, 2), -2))
+
+
+@pytest.mark.parametrize(
+    "config",
+    [
+        walled(arena_size=(12, 12), n_pursuers=4, n_evaders=3),
+        walled(obstacles="rooms", n_pursuers=4, n_evaders=3),
+    ],
+    ids=["crowded-corner", "rooms"],
+)
+def test_the_arena_holds_every_contact_with_room_to_spare(config):
+    """MuJoCo's own guess for the arena grew with the square of the model (27 GB at 4096
+    grid envs, and the allocation failed); the arena is now sized for what a step can
+    need: the broad phase's pairs, every possible contact, the solver's stack. A crowd
+    of 7 agents in a corner (and in the rooms map) uses less than half of it."""
+    from crs_mujoco.sim.obstacle_maps import load_map
+
+    items = load_map("rooms", config.arena_size) if config.obstacles == "rooms" else []
+    arenas = PhysicalArenas(config, 8, obstacles=[items] * 8)
+    start = np.array([[2.0 + 2 * i, 2.0 + (i % 2)] for i in range(7)])
+    if items:
+        start += 40.0  # in the middle room's doorways
+    arenas.set_positions(np.broadcast_to(start, (8, 7, 2)).copy())
+    crowd(arenas)
+    assert arenas.data.maxuse_con >= 8 * 7  # every agent in contact
+    assert arenas.data.maxuse_arena < arenas.model.narena / 2
+
+
+def test_an_arena_too_small_for_the_contacts_is_an_error_not_a_dropped_contact(monkeypatch):
+    """MuJoCo only warns when contacts or constraints do not fit, and drops them: the
+    physical step raises instead of going on with a wrong step."""
+    from crs_mujoco.sim import physics
+
+    monkeypatch.setattr(physics, "ARENA_BASE", 16_000)  # room for the stack, not the contacts
+    monkeypatch.setattr(physics, "CONTACT_BYTES", 0)
+    monkeypatch.setattr(physics, "PHYSICAL_STACK_PER_DOF", 0)
+    arenas = PhysicalArenas(walled(arena_size=(12, 12), n_pursuers=4, n_evaders=3), 1)
+    arenas.set_positions(np.array([[[2.0 + 2 * i, 2.0 + (i % 2)] for i in range(7)]]))
+    with pytest.raises(RuntimeError, match="arena of .* bytes was too small for the contacts"):
+        crowd(arenas)
+
+
+def test_a_physical_model_beyond_the_broad_phase_is_refused_before_it_is_built():
+    """MuJoCo's broad phase packs two body ids into one int: 65535 bodies at most (9363
+    walled arenas of 7). Refused with a one-line error before any arena is composed."""
+    import time
+
+    from crs_mujoco.sim.physics import build_model
+
+    began = time.perf_counter()
+    with pytest.raises(ValueError, match="65535") as err:
+        build_model(WALLED, 9363, physical=True)
+    assert "\n" not in str(err.value) and time.perf_counter() - began < 5

@@ -301,3 +301,16 @@ def test_tiled_model_keeps_the_arena_visual_settings():
         model.vis.headlight.specular, np.asarray(light.specular, np.float32)
     )
     assert model.vis.quality.shadowsize == arena.visual.quality.shadowsize == 0
+
+
+def test_the_grid_arena_grows_linearly_with_the_envs():
+    """MuJoCo's default arena grew with the square of the model (1.8 GB at 1024 envs,
+    27 GB at 4096: 'Could not allocate memory' from 4,080 envs). The grid dynamics
+    needs only its stack, linear in the dofs: sized so, and it suffices."""
+    small, large = (TiledPhysics(CFG, n) for n in (16, 256))
+    assert large.model.narena < 4 << 20  # 2.6 MB here: 256 envs of 5 agents
+    grown = (large.model.narena - (1 << 20)) / (small.model.narena - (1 << 20))
+    assert grown == pytest.approx(16.0, rel=0.05)
+    for physics in (small, large):
+        physics.advance(np.ones((physics.num_envs, CFG.n_agents, 2), dtype=np.int64))
+        assert 0 < physics.data.maxuse_arena < physics.model.narena / 2

@@ -446,9 +446,12 @@ class EnvConfig:
 
     @property
     def history_len(self) -> int:
-        """max_delay + 1 (tau + 1 by default): how many past evader positions the sensor
-        ring buffer keeps."""
-        return self.max_delay + 1
+        """How many past evader positions the sensor's ring buffer keeps: max_delay + 1
+        (tau + 1 by default), and never more than the episode's max_steps + 1. A delay
+        longer than the episode cannot arrive in it (docs/rules.md: Readings where the
+        paper is silent, 5), so every position the sensor can ask for is of times 0 to
+        max_steps, which max_steps + 1 slots hold without wrapping."""
+        return min(self.max_delay, self.max_steps) + 1
 
     @property
     def pursuer_obs_dim(self) -> int:

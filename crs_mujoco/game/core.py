@@ -233,6 +233,24 @@ def _report_fields(reports: sensor.Reports | None) -> dict:
     }
 
 
+def resize_history(state: State, history_len: int) -> State:
+    """The state with its ring buffer re-laid for `history_len` slots: each of the last
+    `history_len` times t' up to t at slot `t' % history_len`, and the slots of times
+    before 0 holding the start, as `initial_state` fills them. For a snapshot taken
+    when the history was not yet bounded by the episode (docs/rules.md: Readings where
+    the paper is silent, 5)."""
+    old = state.history
+    if old.shape[1] == history_len:
+        return state
+    # a window reaching before 0 means t < history_len <= the old length: slot 0 holds
+    # time 0, the start
+    history = np.broadcast_to(old[:, :1], (len(old), history_len) + old.shape[2:]).copy()
+    when = state.t[:, None] - np.arange(history_len)[None, :]  # (B, H) the times kept
+    b, k = np.nonzero(when >= 0)
+    history[b, when[b, k] % history_len] = old[b, when[b, k] % old.shape[1]]
+    return dataclasses.replace(state, history=history)
+
+
 def reset_where(state: State, where: np.ndarray, fresh: State) -> State:
     """Replace the envs selected by `where` ((B,) bool) with `fresh` (a State of those envs)."""
     out = {}

@@ -267,7 +267,8 @@ class BatchedPursuit:
             if keys is None:
                 keys = np.zeros((self.num_envs, 2), np.uint32)
             state = core.State(**vars(state), key=keys)
-        self._state = state
+        # a snapshot from before the history was bounded by the episode: re-laid
+        self._state = core.resize_history(state, self.params.history_len)
         if self.physical:
             if "physics" not in snap:
                 raise ValueError("snapshot holds no physics state: it is not of a physical env")

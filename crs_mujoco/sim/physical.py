@@ -48,6 +48,7 @@ from crs_mujoco.sim.physics import (
     TILE_BLOCK,
     agent_names,
     build_model,
+    check_arena,
     tile_origins,
 )
 from crs_mujoco.sim.sight import SightModels, place_geom
@@ -295,6 +296,7 @@ class PhysicalArenas:
             np.divide(force, self.max_force, out=self.ctrl)
             mujoco.mj_step(self.model, self.data)
             track[s + 1] = self.qpos
+        check_arena(self.model, self.data)
         return self.qpos.copy(), self._closest(track), self._wall_touched(track[:-1])
 
     def _closest(self, track: np.ndarray) -> np.ndarray:

@@ -333,9 +333,23 @@ def build_model(
                 _strip_drawing(children[key])
         return children[key]
 
+    sizes = {}  # per distinct tile: (bodies, dofs, contacts)
+    total = np.zeros(3, dtype=np.int64)
+    for b in range(num_envs):
+        tile = child_of(b)
+        if id(tile) not in sizes:
+            sizes[id(tile)] = _tile_size(tile, physical, config.agent_contacts)
+        total += sizes[id(tile)]
+    bodies, dofs, contacts = (int(v) for v in total)
+    if physical and bodies + 1 > MAX_PHYSICAL_BODIES:
+        raise ValueError(
+            f"num_envs={num_envs} physical arenas make {bodies + 1} bodies in one model; "
+            f"MuJoCo's broad phase takes at most {MAX_PHYSICAL_BODIES}"
+        )
     child = child_of(0)
     origins = tile_origins(num_envs, config.arena_size, row=physical)
     world = mujoco.MjSpec.from_string(env_xml_header(child))
+    world.memory = arena_bytes(bodies + 1, dofs, contacts, physical)
     for start in range(0, num_envs, TILE_BLOCK):
         block = mujoco.MjSpec.from_string(env_xml_header(child))
         for b in range(start, min(start + TILE_BLOCK, num_envs)):
@@ -347,7 +361,8 @@ def build_model(
     period_s = child.option.timestep
     model = world.compile()
     extent = top_camera_extent(config)
-    if extent > MJCF_FOVY_MAX:  # beyond what an MJCF may say: see MJCF_FOVY_MAX
+    # beyond what an MJCF may say (see MJCF_FOVY_MAX); a physical model has no camera
+    if extent > MJCF_FOVY_MAX and not physical:
         for b in range(num_envs):
             model.camera(f"block_{b // TILE_BLOCK}/env_{b}/{TOP_CAMERA}").fovy[0] = extent
     children.clear()
@@ -358,6 +373,78 @@ def build_model(
     if config.dynamics == "grid" and not physical:
         model.opt.disableflags |= int(_GRID_DISABLE)
     return model
+
+
+ARENA_BASE = 1 << 20
+"""Bytes of every model's arena (MJCF `<size memory>`) beyond what `arena_bytes` counts."""
+GRID_STACK_PER_DOF = 256
+"""Arena bytes per degree of freedom under the grid dynamics (contacts and constraints
+off, so the arena is mj_step's stack only: measured 72 bytes per dof)."""
+PHYSICAL_STACK_PER_DOF = 1024
+"""Arena bytes per degree of freedom in the physical mode, for the solver's stack."""
+CONTACT_BYTES = 4096
+"""Arena bytes per contact the physical mode can make: the contact, its four constraint
+rows (pyramidal cone, condim 3) and their share of the solver's stack (measured about
+1.6 kB)."""
+BROADPHASE_PAIR_BYTES = 8
+"""Arena bytes per pair of bodies: MuJoCo's broad phase reserves room on its stack for
+every pair of bodies, nbody (nbody - 1) / 2 of them, and sorts them in as much again."""
+MAX_PHYSICAL_BODIES = 65535
+"""Most bodies one physical model may hold: MuJoCo's broad phase packs a pair of body
+ids into one int, 16 bits each."""
+
+
+def arena_bytes(nbody: int, nv: int, contacts: int, physical: bool) -> int:
+    """The arena (MJCF `<size memory>`, bytes) that a tiled model of `nbody` bodies, `nv`
+    dofs and at most `contacts` simultaneous contacts needs.
+
+    MuJoCo's own guess (`memory="-1"`) grows with the square of the model (1.8 GB at
+    1024 grid envs, 27 GB at 4096, where the allocation failed); the grid dynamics needs
+    only its stack, linear in the dofs. The physical mode needs room for every contact
+    the arenas can make at once and for the broad phase's pairs of bodies (quadratic:
+    the reason a physical batch is split over models of a bounded size). An overflow of
+    the stack is an error of MuJoCo's; one of contacts or constraints only a warning,
+    which the physical dynamics turns into an error (`check_arena`).
+    """
+    if not physical:
+        return ARENA_BASE + GRID_STACK_PER_DOF * nv
+    pairs = nbody * (nbody - 1) // 2
+    return (
+        ARENA_BASE
+        + BROADPHASE_PAIR_BYTES * pairs
+        + PHYSICAL_STACK_PER_DOF * nv
+        + CONTACT_BYTES * contacts
+    )
+
+
+_ARENA_FULL = (int(mujoco.mjtWarning.mjWARN_CONTACTFULL), int(mujoco.mjtWarning.mjWARN_CNSTRFULL))
+
+
+def check_arena(model: mujoco.MjModel, data: mujoco.MjData) -> None:
+    """A RuntimeError if MuJoCo ran out of arena for contacts or constraints since the
+    data was made: it only warns, and drops what did not fit (the step is then wrong)."""
+    if data.warning[_ARENA_FULL[0]].number or data.warning[_ARENA_FULL[1]].number:
+        raise RuntimeError(
+            f"MuJoCo's arena of {model.narena} bytes was too small for the contacts of a "
+            f"physical step ({data.ncon} contacts, {data.nefc} constraint rows): "
+            "crs_mujoco.sim.physics.arena_bytes undercounts them for this model"
+        )
+
+
+def _tile_size(child: mujoco.MjSpec, physical: bool, agent_contacts: bool) -> tuple[int, int, int]:
+    """(bodies, dofs, most simultaneous contacts) of one tile: every agent against every
+    static geom (walls, obstacles) and, with `agent_contacts`, every other agent, one
+    contact a pair (sphere against box, cylinder or sphere)."""
+    bodies = len(child.bodies) - 1  # less the world
+    dofs = len(child.joints)
+    if not physical:
+        return bodies, dofs, 0
+    agents = sum(1 for body in child.bodies if not body.name.startswith(STATIC_PREFIX)) - 1
+    static = sum(
+        1 for geom in child.geoms if geom.contype or geom.conaffinity
+    ) - agents
+    contacts = agents * static + (agents * (agents - 1) // 2 if agent_contacts else 0)
+    return bodies, dofs, contacts
 
 
 def _release_freed_memory() -> None:
