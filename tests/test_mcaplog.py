@@ -362,6 +362,242 @@ def test_verify_finds_a_wrong_seed(played, tmp_path):
     assert found and found[0].t == 0
 
 
+def _rewrite(src, dst, message=None, metadata=None):
+    """Copy the log `src` to `dst` record by record, as someone editing a file would
+    (the copy's CRCs are right): `message(topic, log_time, data)` returns the messages
+    to write in its place (none drops it, two duplicate it); `metadata(name, values)`
+    returns the record's new values."""
+    from mcap.writer import CompressionType, Writer
+
+    with open(src, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        records = list(reader.iter_metadata())
+        attachments = list(reader.iter_attachments())
+        messages = [(ch.topic, m) for _, ch, m in reader.iter_messages(log_time_order=False)]
+    with open(dst, "wb") as f:
+        w = Writer(f, compression=CompressionType.ZSTD)
+        w.start(profile="", library="crs_mujoco")
+        schemas = {
+            sid: w.register_schema(s.name, s.encoding, s.data) for sid, s in summary.schemas.items()
+        }
+        channels = {
+            ch.topic: w.register_channel(ch.topic, ch.message_encoding, schemas[ch.schema_id])
+            for ch in summary.channels.values()
+        }
+        for topic, m in messages:
+            for data in message(topic, m.log_time, m.data) if message else [m.data]:
+                w.add_message(channels[topic], m.log_time, data, m.publish_time, m.sequence)
+        for r in records:
+            values = dict(r.metadata)
+            w.add_metadata(r.name, metadata(r.name, values) if metadata else values)
+        for a in attachments:
+            w.add_attachment(a.create_time, a.log_time, a.name, a.media_type, a.data)
+        w.finish()
+    return dst
+
+
+def _metrics_edit(episode, keep):
+    """A `message` edit of `_rewrite` that passes episode's `/metrics` frame t through
+    `keep(t, data) -> [data...]` and leaves the rest alone."""
+
+    def edit(topic, log_time, data):
+        if topic != "/metrics" or json.loads(data)["episode_index"] != episode:
+            return [data]
+        return keep(json.loads(data)["t"], data)
+
+    return edit
+
+
+def _episode_meta(episode, **changes):
+    def edit(name, values):
+        if name == "crs_mujoco.episode" and values["index"] == str(episode):
+            values.update(
+                {k: json.dumps(v) if not isinstance(v, str) else v for k, v in changes.items()}
+            )
+        return values
+
+    return edit
+
+
+def _mask_edit(t_edit):
+    def keep(t, data):
+        if t != t_edit:
+            return [data]
+        m = json.loads(data)
+        m["pursuer_0"]["mask"] = [1 - v for v in m["pursuer_0"]["mask"]]
+        return [json.dumps(m).encode()]
+
+    return keep
+
+
+def _scene_drop(start_ns, period_ns, t_drop):
+    def edit(topic, log_time, data):
+        return [] if topic == "/scene" and log_time == start_ns + t_drop * period_ns else [data]
+
+    return edit
+
+
+def _after(t_last):
+    """Drops every message of episode 2 after frame t_last (what a cut file holds)."""
+
+    def edit(topic, log_time, data):
+        if topic == "/events":
+            return [data]
+        return [] if log_time > EP2["start"] + t_last * EP2["period"] else [data]
+
+    return edit
+
+
+EP2: dict = {}
+"""Episode 2 of the fixture log (35 steps): its start and period (ns), set by the test."""
+
+
+@pytest.mark.parametrize(
+    "edit, says",
+    [
+        (
+            {"message": _metrics_edit(2, lambda t, d: [d] if t <= 20 else [])},
+            [
+                "episode 2: metadata steps: logged 35, re-simulated 20 (not ended at t = 20",
+                "episode 2: metadata outcome: logged captured_all, re-simulated running",
+            ],
+        ),
+        (
+            {"message": _metrics_edit(2, lambda t, d: [d] if t < 35 else [])},
+            ["episode 2: metadata steps: logged 35, re-simulated 34 (not ended at t = 34"],
+        ),
+        (
+            {"message": _after(20)},
+            ["episode 2: metadata steps: logged 35, re-simulated 20 (not ended at t = 20"],
+        ),
+        (
+            {"message": _metrics_edit(2, lambda t, d: [d, d] if t == 5 else [d])},
+            [
+                "episode 2, t=6: /metrics frames (each step from t = 0 once, in order): "
+                "logged t = 5 again after t = 5, expected t = 6"
+            ],
+        ),
+        (
+            {"message": _metrics_edit(2, lambda t, d: [] if t in (7, 8) else [d])},
+            [
+                "episode 2, t=7: /metrics frames (each step from t = 0 once, in order): "
+                "logged t = 9 after t = 6, expected t = 7 (t = 7-8 missing)"
+            ],
+        ),
+        ({"message": _metrics_edit(1, _mask_edit(4))}, ["episode 1, t=4: /metrics pursuer_0.mask"]),
+        (
+            {"metadata": _episode_meta(2, outcome="timeout")},
+            ["episode 2: metadata outcome: logged timeout, re-simulated captured_all"],
+        ),
+        (
+            {"metadata": _episode_meta(2, steps=40)},
+            ["episode 2: metadata steps: logged 40, re-simulated 35"],
+        ),
+        (
+            {"metadata": _episode_meta(0, end_time_ns=17_000_000_005)},
+            ["episode 0: metadata end_time_ns: logged 17000000005, re-simulated 17000000000"],
+        ),
+        (
+            {"metadata": lambda name, v: {**v, "episodes": "2"} if name == "crs_mujoco.log" else v},
+            ["the file: episodes in crs_mujoco.log: logged 2, records 3"],
+        ),
+    ],
+    ids=[
+        "metrics-after-20",
+        "last-frame",
+        "all-after-20",
+        "duplicate",
+        "gap",
+        "mask",
+        "outcome",
+        "steps",
+        "end-time",
+        "episode-count",
+    ],
+)
+def test_verify_fails_an_edited_or_incomplete_log_naming_what_is_wrong(
+    log_path, tmp_path, edit, says
+):
+    """A log with frames removed (after t = 20, or only the last), a frame twice, a frame
+    edited, or metadata saying another outcome or length verified as 'match exactly'."""
+    contents = read_log(log_path)
+    assert [e["steps"] for e in contents.episodes] == [17, 16, 35]  # the fixture's
+    EP2.update(
+        start=contents.episodes[2]["start_time_ns"], period=contents.episodes[2]["period_ns"]
+    )
+    found = verify_log(read_log(_rewrite(log_path, tmp_path / "edited.mcap", **edit)))
+    text = [str(d) for d in found]
+    for said in says:
+        assert any(line.startswith(said) for line in text), (said, text)
+
+
+def test_verify_fails_a_log_missing_a_scene_message(log_path, tmp_path):
+    contents = read_log(log_path)
+    e = contents.episodes[1]
+    path = _rewrite(
+        log_path, tmp_path / "scene.mcap", _scene_drop(e["start_time_ns"], e["period_ns"], 3)
+    )
+    found = [str(d) for d in verify_log(read_log(path))]
+    assert found == [
+        "episode 1, t=3: /scene messages (one per frame, at start + t x period): logged "
+        f"{e['start_time_ns'] + 4 * e['period_ns']} ns, expected "
+        f"{e['start_time_ns'] + 3 * e['period_ns']} ns"
+    ]
+
+
+def test_an_unedited_copy_verifies_and_reports_the_re_simulation(log_path, tmp_path):
+    from crs_mujoco.record.mcap.verify import verify
+
+    result = verify(read_log(_rewrite(log_path, tmp_path / "copy.mcap")))
+    assert result.matches and result.count == 0
+    assert result.episodes == [
+        {"steps": e["steps"], "outcome": e["outcome"]} for e in read_log(log_path).episodes
+    ]
+
+
+def test_a_cut_short_episode_that_says_so_verifies(played, tmp_path):
+    import dataclasses
+
+    trace = played[0][2]
+    cut = dataclasses.replace(trace, frames=trace.frames[:11], steps=trace.steps[:10])
+    assert cut.outcome == "running"
+    contents = read_log(write_log(tmp_path / "cut.mcap", [cut]))
+    assert contents.episodes[0]["steps"] == 10 and verify_log(contents) == []
+
+
+def test_replay_verify_reports_the_re_simulated_outcome_not_the_edited_one(
+    log_path, tmp_path, capsys
+):
+    path = _rewrite(
+        log_path, tmp_path / "edited.mcap", metadata=_episode_meta(2, outcome="timeout")
+    )
+    out = tmp_path / "report.json"
+    assert main(["replay", str(path), "--verify", "--json", str(out)]) == 1
+    text = capsys.readouterr().out
+    assert "outcomes: captured_all 3" in text and "timeout" in text.split("DIVERGES")[1]
+    (entry,) = json.loads(out.read_text())["files"]
+    assert entry["source"] == "re-simulation" and entry["outcomes"] == {"captured_all": 3}
+    assert entry["verified"] is False and entry["per_episode"][2]["outcome"] == "captured_all"
+    # without --verify the summary is the metadata's, and says so
+    assert main(["replay", str(path), "--json", str(out)]) == 0
+    (entry,) = json.loads(out.read_text())["files"]
+    assert entry["source"] == "metadata" and entry["outcomes"] == {"captured_all": 2, "timeout": 1}
+
+
+@pytest.mark.parametrize("value", ["0", "-1"])
+def test_max_divergences_below_one_is_refused(log_path, tmp_path, value):
+    """--max-divergences 0 printed 'match exactly' and exited 0 on a tampered file."""
+    edited = _rewrite(log_path, tmp_path / "e.mcap", metadata=_episode_meta(0, steps=3))
+    with pytest.raises(
+        SystemExit, match=f"--max-divergences={value} is invalid: expected an integer >= 1"
+    ):
+        main(["replay", str(edited), "--verify", "--max-divergences", value])
+    with pytest.raises(ValueError, match="limit=0 is invalid"):
+        verify_log(read_log(edited), limit=0)
+    assert main(["replay", str(edited), "--verify", "--max-divergences", "1"]) == 1
+
+
 # ---------------------------------------------------------------- bad files
 
 

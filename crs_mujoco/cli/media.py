@@ -2,9 +2,10 @@
 
 - `crs-mujoco replay FILE_OR_DIR... [--verify] [--video OUT.mp4] [--json PATH]`: summary
   of MCAP logs (episodes, steps, outcomes); `--verify` re-simulates each episode from the
-  logged config, seed stream and actions and reports any divergence from the logged
-  positions and rewards (exit status 1 when there is one); `--video` renders the logged
-  trajectories through MuJoCo.
+  logged config, seed stream and actions, checks that the file holds every step once
+  and says what the re-simulation says (`record.mcap.verify`), reports the
+  re-simulation's steps and outcomes and any divergence (exit status 1 when there is
+  one); `--video` renders the logged trajectories through MuJoCo.
 - `crs-mujoco render --run DIR [--episodes N] --out OUT.mp4`: plays a trained run's
   policies on its test episodes and renders them offscreen.
 """
@@ -73,8 +74,13 @@ def _video(traces, out: Path, args: argparse.Namespace) -> dict:
 
 def cmd_replay(args: argparse.Namespace) -> int:
     from crs_mujoco.record.mcap.reader import LogError, iter_log_files, read_log, summarize_log
-    from crs_mujoco.record.mcap.verify import verify_log
+    from crs_mujoco.record.mcap.verify import verify
 
+    if args.max_divergences < 1:
+        raise SystemExit(
+            f"error: --max-divergences={args.max_divergences} is invalid: expected an integer "
+            ">= 1 (the divergences printed per file; a log that diverges fails whatever it is)"
+        )
     if args.video is not None:
         check_video_options(args, args.video)
     if args.json is not None:
@@ -98,24 +104,30 @@ def cmd_replay(args: argparse.Namespace) -> int:
             print(f"{path}: UNREADABLE: {reason}")
             report.append({"file": str(path), "unreadable": reason})
             continue
-        summary = summarize_log(contents)
+        found = verify(contents, limit=args.max_divergences) if args.verify else None
+        # verified, the summary is the re-simulation's, not what the metadata claims
+        summary = summarize_log(contents, None if found is None else found.episodes)
         outcomes = ", ".join(f"{k} {v}" for k, v in sorted(summary["outcomes"].items()))
+        source = "" if found is None else " (re-simulated)"
         print(
-            f"{path}: {summary['episodes']} episode(s), {summary['steps']} steps, "
+            f"{path}: {summary['episodes']} episode(s), {summary['steps']} steps{source}, "
             f"{summary['messages']} messages; outcomes: {outcomes}"
         )
-        if args.verify:
-            found = verify_log(contents, limit=args.max_divergences)
-            summary["divergences"] = [str(d) for d in found]
-            if found:
+        if found is not None:
+            summary["verified"] = found.matches
+            summary["divergence_count"] = found.count
+            summary["divergences"] = [str(d) for d in found.divergences]
+            if not found.matches:
                 diverged += 1
-                print(f"  verify: DIVERGES ({len(found)} shown)")
-                for d in found:
+                print(f"  verify: DIVERGES ({found.count} found, {len(found.divergences)} shown)")
+                for d in found.divergences:
                     print(f"    {d}")
             else:
                 print(
                     f"  verify: re-simulated {summary['episodes']} episode(s) from the logged "
-                    "config, seeds and actions: positions, regimes, perceived positions and ages, rewards and outcomes match exactly"
+                    "config, seeds and actions: every step present once; positions, regimes, "
+                    "perceived positions and ages, rewards, outcomes, steps and message times "
+                    "match exactly"
                 )
         report.append(summary)
         traces.extend(contents.traces)
@@ -206,7 +218,10 @@ def add_parsers(sub) -> None:
     rp.add_argument("--video", default=None, help="render the logged episodes into this mp4")
     rp.add_argument("--json", default=None, help="write the summary (and divergences) as JSON")
     rp.add_argument(
-        "--max-divergences", type=int, default=20, help="divergences reported per file (20)"
+        "--max-divergences",
+        type=int,
+        default=20,
+        help="divergences printed per file (default 20, at least 1)",
     )
     _video_options(rp)
     rp.set_defaults(func=cmd_replay)

@@ -24,6 +24,9 @@ from crs_mujoco.record.mcap import layout
 from crs_mujoco.record.mcap.schema import EPISODE_META, LOG_META
 from crs_mujoco.record.trace import EpisodeTrace, Frame, Step
 
+STEP_TOPICS = ("/metrics", "/tf", "/scene")
+"""The topics with one message per frame (t = 0 .. T) of an episode."""
+
 
 class LogError(ValueError):
     """A log file that cannot be read, or does not hold what a crs_mujoco log holds."""
@@ -50,6 +53,11 @@ class LogContents:
     message_count: int = 0
     layout: dict[str, Any] | None = None
     """The Foxglove layout embedded in the file (`layout.METADATA`), if any."""
+    metrics: list[list[bytes]] = field(default_factory=list)
+    """Per episode: its `/metrics` messages as written (JSON bytes), in file order."""
+    times: list[dict[str, list[int]]] = field(default_factory=list)
+    """Per episode: topic (`/metrics`, `/tf`, `/scene`) -> the log times (ns) of its
+    messages, in file order."""
 
 
 def _unreadable(path: Path, err: Exception) -> LogError:
@@ -254,6 +262,10 @@ def read_log(path: Path) -> LogContents:
             attachments = {a.name: (a.media_type, bytes(a.data)) for a in reader.iter_attachments()}
             starts = [int(e["start_time_ns"]) for e in episodes]
             per_episode: list[list[dict]] = [[] for _ in episodes]
+            raw: list[list[bytes]] = [[] for _ in episodes]
+            times: list[dict[str, list[int]]] = [
+                {topic: [] for topic in STEP_TOPICS} for _ in episodes
+            ]
             tf: list[dict[str, list]] = [{} for _ in episodes]
             log_events: list[tuple[int, int, str]] = []
             count = 0
@@ -265,9 +277,21 @@ def read_log(path: Path) -> LogContents:
                 last_time = message.log_time
                 if channel.topic == "/metrics":
                     m = json.loads(message.data)
-                    per_episode[m["episode_index"]].append(m)
+                    index = m.get("episode_index") if isinstance(m, dict) else None
+                    if type(index) is not int or not 0 <= index < len(episodes):
+                        raise LogError(
+                            f"{path}: /metrics message {count} has episode_index {index!r}: "
+                            f"expected 0..{len(episodes) - 1}, one of the file's episodes"
+                        )
+                    per_episode[index].append(m)
+                    raw[index].append(bytes(message.data))
+                    times[index]["/metrics"].append(message.log_time)
+                elif channel.topic == "/scene":
+                    index = _episode_at(path, starts, episodes, message.log_time)
+                    times[index]["/scene"].append(message.log_time)
                 elif channel.topic == "/tf":
-                    index = _episode_at(starts, episodes, message.log_time)
+                    index = _episode_at(path, starts, episodes, message.log_time)
+                    times[index]["/tf"].append(message.log_time)
                     decoded = FrameTransforms.FromString(message.data)
                     for tr in decoded.transforms:
                         tf[index].setdefault(tr.child_frame_id, []).append(
@@ -298,38 +322,51 @@ def read_log(path: Path) -> LogContents:
         schemas=schemas,
         message_count=count,
         layout=embedded,
+        metrics=raw,
+        times=times,
     )
 
 
-def _episode_at(starts: list[int], episodes: list[dict], time_ns: int) -> int:
+def _episode_at(path: Path, starts: list[int], episodes: list[dict], time_ns: int) -> int:
     """Index of the episode whose time range holds `time_ns` (`starts`: their start times)."""
     i = bisect.bisect_right(starts, time_ns) - 1
     if i < 0 or time_ns > episodes[i]["end_time_ns"]:
-        raise LogError(f"a message at {time_ns} ns lies outside every episode's time range")
+        raise LogError(
+            f"{path}: a message at {time_ns} ns lies outside every episode's time range "
+            "(the crs_mujoco.episode records' start_time_ns to end_time_ns)"
+        )
     return i
 
 
-def summarize_log(contents: LogContents) -> dict[str, Any]:
-    """Episodes, steps and outcomes of a decoded log."""
+def summarize_log(
+    contents: LogContents, resimulated: Sequence[dict[str, Any]] | None = None
+) -> dict[str, Any]:
+    """Episodes, steps and outcomes of a decoded log: from its metadata, or, given
+    `resimulated` (per episode its "steps" and "outcome" as the re-simulation found
+    them: `verify.Verification.episodes`), from the re-simulation. "source" says which."""
+    per_episode = []
+    for i, e in enumerate(contents.episodes):
+        found = resimulated[i] if resimulated is not None else e
+        per_episode.append(
+            {
+                "index": i,
+                "labels": e.get("labels", {}),
+                "steps": int(found["steps"]),
+                "outcome": found["outcome"],
+            }
+        )
     outcomes: dict[str, int] = {}
-    for e in contents.episodes:
+    for e in per_episode:
         outcomes[e["outcome"]] = outcomes.get(e["outcome"], 0) + 1
     return {
         "file": str(contents.path),
-        "episodes": len(contents.episodes),
-        "steps": sum(int(e["steps"]) for e in contents.episodes),
+        "source": "metadata" if resimulated is None else "re-simulation",
+        "episodes": len(per_episode),
+        "steps": sum(e["steps"] for e in per_episode),
         "messages": contents.message_count,
         "outcomes": outcomes,
         "labels": contents.meta.get("labels", {}),
-        "per_episode": [
-            {
-                "index": e["index"],
-                "labels": e.get("labels", {}),
-                "steps": e["steps"],
-                "outcome": e["outcome"],
-            }
-            for e in contents.episodes
-        ],
+        "per_episode": per_episode,
     }
 
 
