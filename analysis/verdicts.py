@@ -20,10 +20,10 @@ figures: a setting, a start scenario and a team. Rules, per panel:
    count, the least-squares slope of success on tau for the largest team minus that of
    the smallest, and for each team minus that of the next smaller one. A comparison
    whose shallower curve falls to FLOOR (0.1) or below at some tau is at the floor and
-   counts as no sign: that curve is shallow because it had little left to lose, not
-   because its team softened the delay. supported: the largest-minus-smallest
-   difference's interval lies above 0, off the floor, and no next-team comparison lies
-   below 0 (no added pursuer steepens the decline); contradicted: the same with the
+   counts for neither side: that curve is shallow because it had little left to lose,
+   not because its team softened the delay. supported: some comparison off the floor
+   has its interval above 0 (the larger team loses less success per step of delay) and
+   none below 0 (no added pursuer steepens the decline); contradicted: the same with the
    sides swapped; otherwise inconclusive. The panel lists every team's slope and lowest
    success (`slopes`, `lowest`) and the next-team comparisons (`next_team`).
 3. "Success peaks at an interior radius" (Figs. 11-12, rc = rd / 2 in {5, ..., 25}):
@@ -199,10 +199,10 @@ def softening(x: Sequence[float], teams: Sequence[tuple]) -> dict:
     team against the next larger one."""
     ends = _pair(x, teams[0], teams[-1])
     steps = [_pair(x, a, b) for a, b in zip(teams, teams[1:])]
-    signs = {s["sign"] for s in steps}
-    if ends["sign"] == 1 and -1 not in signs:
+    signs = {s["sign"] for s in (ends, *steps)}  # a comparison at the floor has sign 0
+    if 1 in signs and -1 not in signs:
         verdict = SUPPORTED
-    elif ends["sign"] == -1 and 1 not in signs:
+    elif -1 in signs and 1 not in signs:
         verdict = CONTRADICTED
     else:
         verdict = INCONCLUSIVE
@@ -508,9 +508,11 @@ def crossplay_comparison(pts) -> dict | None:
     the rule evader (`evader`: above 0, the rule evader is harder prey than the learned
     one). Each: the mean over the panel's points with its interval (the paired bootstrap
     replicates of `analysis/aggregate.py`), and how many points' own intervals lie below
-    and above 0."""
+    and above 0. The experiments of curves only: effectiveness' cells are points of the
+    delay curves, and the baselines vary the pursuers' policy themselves."""
     rows = []
-    for (setting, scenario, team), items in _panels_of_all(pts):
+    curves = [p for p in pts if p.experiment not in ("effectiveness", "baselines")]
+    for (setting, scenario, team), items in _panels_of_all(curves):
         experiment = items[0].experiment
         entry = {
             "experiment": experiment,
