@@ -161,11 +161,17 @@ def atomic_write(path: Path, write) -> None:
                 write(f)
         except OSError as err:
             raise named(err, path) from None
-        os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; give the usual permissions
-        os.replace(tmp, path)
+        move_into_place(tmp, path)
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
+
+
+def move_into_place(tmp: Path, path: Path) -> None:
+    """Rename the complete temporary `tmp` (`make_temporary`'s) onto `path`, with the
+    permissions a new file gets (mkstemp makes 0600)."""
+    os.chmod(tmp, 0o666 & ~_UMASK)
+    os.replace(tmp, path)
 
 
 def named(err: OSError, path: Path) -> OSError:

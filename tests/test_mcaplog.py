@@ -644,6 +644,24 @@ def test_one_team_size_per_file(played, tmp_path):
     assert not list(tmp_path.glob(".*.tmp"))
 
 
+def test_a_log_write_past_the_file_size_limit_names_the_file_and_keeps_the_old_one(
+    played, log_path, tmp_path
+):
+    import errno
+    import shutil
+
+    from test_temporaries import file_size_limit
+
+    path = tmp_path / "episodes.mcap"
+    shutil.copy(log_path, path)
+    before = path.read_bytes()
+    with file_size_limit(4_000), pytest.raises(OSError) as caught:
+        write_log(path, played[0])
+    assert caught.value.errno == errno.EFBIG and caught.value.filename == str(path)
+    assert path.read_bytes() == before
+    assert [p.name for p in tmp_path.iterdir()] == ["episodes.mcap"], "no temporary is left"
+
+
 # ---------------------------------------------------------------- selection
 
 

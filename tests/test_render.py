@@ -573,7 +573,7 @@ def test_the_library_refuses_a_bad_frame_rate_before_rendering(tmp_path, fps):
 
 
 def test_the_library_refuses_a_folder_as_the_video(tmp_path):
-    with pytest.raises(ValueError, match="is a folder: expected an .mp4 file path"):
+    with pytest.raises(ValueError, match="is a folder: expected a video file path"):
         render_video([object()], tmp_path, fps=10)
 
 

@@ -33,7 +33,7 @@ def max_video_size() -> int:
 
 def check_video_options(args: argparse.Namespace, video: str | None) -> None:
     """Refuse, before any work, video options that cannot make a video (a SystemExit
-    naming the option): `video` is the mp4 path to write, if any."""
+    naming the option): `video` is the video file to write, if any (.mp4, .mkv or .mov)."""
     if not (math.isfinite(args.fps) and args.fps > 0):
         raise SystemExit(f"error: --fps={args.fps:g} is invalid: expected a finite number > 0")
     largest = max_video_size()
@@ -43,9 +43,12 @@ def check_video_options(args: argparse.Namespace, video: str | None) -> None:
             "(the offscreen buffer of models/arena.xml)"
         )
     if video is not None:
+        from crs_mujoco.record.encode import VIDEO_FORMATS, video_format
+
         option = "--video" if args.command == "replay" else "--out"
         try:
-            writable_file(Path(video), option, "an .mp4 file path")
+            writable_file(Path(video), option, f"a video file path ({', '.join(VIDEO_FORMATS)})")
+            video_format(video, option)
         except ValueError as err:
             raise SystemExit(f"error: {err}") from None
 
@@ -215,7 +218,11 @@ def add_parsers(sub) -> None:
         action="store_true",
         help="re-simulate from the logged config, seeds and actions; exit 1 on divergence",
     )
-    rp.add_argument("--video", default=None, help="render the logged episodes into this mp4")
+    rp.add_argument(
+        "--video",
+        default=None,
+        help="render the logged episodes into this video file (.mp4, .mkv or .mov)",
+    )
     rp.add_argument("--json", default=None, help="write the summary (and divergences) as JSON")
     rp.add_argument(
         "--max-divergences",
@@ -225,7 +232,7 @@ def add_parsers(sub) -> None:
     )
     _video_options(rp)
     rp.set_defaults(func=cmd_replay)
-    rd = sub.add_parser("render", help="render a trained run's test episodes into an mp4")
+    rd = sub.add_parser("render", help="render a trained run's test episodes into a video")
     rd.add_argument("--run", required=True, help="a run folder written by train")
     rd.add_argument("--episodes", type=int, default=1, help="test episodes to render (default 1)")
     rd.add_argument(
@@ -233,7 +240,7 @@ def add_parsers(sub) -> None:
     )
     rd.add_argument("--pursuer-policy", default=None, help="default: the trained one")
     rd.add_argument("--evader-policy", default=None, help="default: the trained one")
-    rd.add_argument("--out", required=True, help="mp4 file to write")
+    rd.add_argument("--out", required=True, help="video file to write (.mp4, .mkv or .mov)")
     _video_options(rd)
     rd.set_defaults(func=cmd_render)
 

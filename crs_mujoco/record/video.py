@@ -1,4 +1,4 @@
-"""Offscreen rendering: top-down frames of an episode with the sensor overlays, and mp4 videos.
+"""Offscreen rendering: top-down frames of an episode with the sensor overlays, and videos.
 
 A `TraceRenderer` owns a one-arena MuJoCo model (`physics.TiledPhysics(config, 1)`, the
 MJCF of `models/`) and a `mujoco.Renderer` looking through the arena's orthographic
@@ -26,9 +26,11 @@ is rendered below it, at the frame's width and the rest of its height.
 Sizes of the overlays are in pixels (`*_PX`), converted to metres through the view's
 orthographic extent at every frame, so a frame reads the same whatever the arena size
 or the zoom; sizes the MJCF defines (the spheres) are read from the model. Out-of-play
-agents stay where they left (docs/rules.md: One control step, step 6), drawn at `OUT_OF_PLAY_ALPHA`. `render_trace` turns an `EpisodeTrace` into
-frames, `write_video` encodes frames to mp4 (libx264, yuv420p) through imageio-ffmpeg,
-and `render_video` does both for several episodes.
+agents stay where they left (docs/rules.md: One control step, step 6), drawn at
+`OUT_OF_PLAY_ALPHA`. `render_trace` turns an `EpisodeTrace` into frames,
+`write_video` (`record.encode`) encodes frames into a video file (H.264 in an .mp4,
+.mkv or .mov, complete or not at all), and `render_video` does both for several
+episodes.
 
 The cameras are `record.camera`'s, the caption band `record.caption`'s, and the GL backend
 is chosen by `gl.select_gl_backend`.
@@ -37,7 +39,6 @@ is chosen by `gl.select_gl_backend`.
 from __future__ import annotations
 
 import math
-import os
 import time
 from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
@@ -57,6 +58,7 @@ from crs_mujoco.record.camera import (
 )
 from crs_mujoco.record.caption import caption_band, caption_rows, delay_caption, radii_caption
 from crs_mujoco.record.draw import SceneDrawer
+from crs_mujoco.record.encode import VIDEO_FORMATS, check_video_path, write_video
 from crs_mujoco.record.gl import install_hint, select_gl_backend
 from crs_mujoco.record.style import PALETTE, REGIME_RGBA
 from crs_mujoco.record.trace import EpisodeTrace, Frame
@@ -448,72 +450,6 @@ def render_trace(
 
 
 # -- video ----------------------------------------------------------------------------
-def _video_target(path: str | Path, fps: float) -> Path:
-    """The checked mp4 path: fps a finite number > 0, the path not a folder."""
-    if (
-        isinstance(fps, bool)
-        or not isinstance(fps, (int, float))
-        or not (math.isfinite(fps) and fps > 0)
-    ):
-        raise ValueError(f"fps={fps!r} is invalid: expected a finite number > 0")
-    path = Path(path)
-    if path.is_dir():
-        raise ValueError(f"{path} is a folder: expected an .mp4 file path")
-    return path
-
-
-def write_video(path: str | Path, frames: Iterable[np.ndarray], fps: float = 10) -> int:
-    """Encode (H, W, 3) uint8 frames into an mp4 (libx264, yuv420p). Returns frames written.
-
-    Frames are encoded as they come (a generator is never held in memory). The file
-    appears complete or not at all: ffmpeg writes a temporary file in the same folder,
-    renamed onto `path` when it has finished.
-    """
-    import imageio_ffmpeg
-
-    path = _video_target(path, fps)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp{path.suffix or '.mp4'}")
-    writer = None
-    count = 0
-    shape = None
-    try:
-        for frame in frames:
-            frame = np.asarray(frame)
-            if frame.dtype != np.uint8 or frame.ndim != 3 or frame.shape[2] != 3:
-                raise ValueError(
-                    f"frame {count} is {frame.dtype} {frame.shape}: expected (H, W, 3) uint8"
-                )
-            if writer is None:
-                shape = frame.shape
-                h, w = shape[:2]
-                writer = imageio_ffmpeg.write_frames(
-                    str(tmp),
-                    (w, h),
-                    fps=fps,
-                    codec="libx264",
-                    pix_fmt_in="rgb24",
-                    pix_fmt_out="yuv420p",
-                    macro_block_size=1 if (w % 2 == 0 and h % 2 == 0) else 16,
-                    output_params=["-f", "mp4"],
-                )
-                writer.send(None)
-            elif frame.shape != shape:
-                raise ValueError(f"frame {count} is {frame.shape}; the first was {shape}")
-            writer.send(np.ascontiguousarray(frame))
-            count += 1
-        if writer is None:
-            raise ValueError("no frames to write")
-        writer.close()
-        writer = None
-        os.replace(tmp, path)
-    finally:
-        if writer is not None:
-            writer.close()
-        tmp.unlink(missing_ok=True)
-    return count
-
-
 def _hold(frames: Iterable[np.ndarray], repeat: int) -> Iterator[np.ndarray]:
     """The frames, then the last one `repeat` more times."""
     last = None
@@ -535,7 +471,8 @@ def render_video(
     camera: str = "arena",
     progress: bool = False,
 ) -> dict:
-    """Render the episodes one after another into one mp4 at `path`.
+    """Render the episodes one after another into one video file at `path` (an .mp4,
+    .mkv or .mov: `encode.VIDEO_FORMATS`).
 
     Each episode's last frame is held for `hold_frames` extra frames (default: half a
     second), so the video has sum(len(trace.frames) + hold_frames) frames. Episodes of
@@ -546,7 +483,7 @@ def render_video(
     """
     from tqdm.auto import tqdm
 
-    _video_target(path, fps)  # before any frame is rendered
+    check_video_path(path, fps)  # before any frame is rendered
     if not traces:
         raise ValueError("no episodes to render")
     if camera not in CAMERAS:
@@ -586,6 +523,7 @@ def render_video(
 
 __all__ = [
     "CAMERAS",
+    "VIDEO_FORMATS",
     "TraceRenderer",
     "View",
     "agents_views",

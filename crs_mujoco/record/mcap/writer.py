@@ -22,7 +22,7 @@ from mcap.writer import CompressionType
 from mcap.writer import Writer as McapWriter
 from mcap_protobuf.schema import register_schema
 
-from crs_mujoco.files import make_temporary, named
+from crs_mujoco.files import make_temporary, move_into_place, named
 from crs_mujoco.game.config import EnvConfig
 from crs_mujoco.record.mcap import layout
 from crs_mujoco.record.mcap.scene import scene_update, stamp, trail_points, transforms
@@ -190,7 +190,11 @@ class LogWriter:
         try:
             return self._close()
         except OSError as err:
+            self.abort()
             raise named(err, self.path) from None
+        except BaseException:
+            self.abort()
+            raise
 
     def _close(self) -> Path:
         w = self._writer
@@ -224,14 +228,16 @@ class LogWriter:
         )
         w.finish()
         self._file.close()
-        os.chmod(self._tmp, 0o644)
-        os.replace(self._tmp, self.path)
+        move_into_place(self._tmp, self.path)
         return self.path
 
     def abort(self) -> None:
-        """Drop the unfinished file."""
+        """Drop the unfinished file (a failure to flush it, as the one that stopped it,
+        is of no matter now)."""
         try:
             self._file.close()
+        except OSError:
+            pass
         finally:
             self._tmp.unlink(missing_ok=True)
 
