@@ -156,6 +156,42 @@ def test_positions_and_rewards_read_back_with_the_mcap_reader_and_protobuf_decod
             row += 1
 
 
+def _key_paths(value, at: str = "") -> set[str]:
+    if not isinstance(value, dict):
+        return {at}
+    return set().union(*(_key_paths(v, f"{at}.{k}" if at else k) for k, v in value.items()))
+
+
+def test_the_metrics_table_of_docs_logs_md_lists_exactly_the_keys_a_log_holds(log_path):
+    """docs/logs.md's /metrics table had drifted from the files' keys."""
+    import re
+    from pathlib import Path
+
+    from crs_mujoco.game.sensor import REGIMES
+
+    with log_path.open("rb") as f:
+        messages = [json.loads(m.data) for _, _, m in make_reader(f).iter_messages(["/metrics"])]
+    pursuers, evaders = {"pursuer_0", "pursuer_1"}, {"evader_0", "evader_1"}
+    logged = set()
+    for m in messages:
+        for path in _key_paths(m):
+            parts = path.split(".")
+            side = [p for p in parts if p in pursuers or p in evaders]
+            for p in side:
+                parts[parts.index(p)] = "<pursuer>" if p in pursuers else "<evader>"
+            logged.add(".".join(parts))
+    both = {k.partition(".")[2] for k in logged if k.startswith("<pursuer>.")} & {
+        k.partition(".")[2] for k in logged if k.startswith("<evader>.")
+    }
+    logged = {k for k in logged if k.partition(".")[2] not in both} | {f"<agent>.{k}" for k in both}
+    text = (Path(__file__).parent.parent / "docs" / "logs.md").read_text()
+    section = text.split("### `/metrics` messages", 1)[1].split("**Time.**", 1)[0]
+    rows = [line.split("|")[1] for line in section.splitlines() if line.startswith("| `")]
+    documented = {key for cell in rows for key in re.findall(r"`([^`]+)`", cell)}
+    assert documented == logged
+    assert all(f"`{name}`" in section for name in core.OUTCOME_NAMES + REGIMES)
+
+
 def test_reward_total_is_the_sum_of_its_logged_terms(log_path):
     contents = read_log(log_path)
     for trace in contents.traces:
