@@ -254,7 +254,7 @@ CROSSPLAY_STYLE = {
 }
 """Label, line style, marker and whether the marker is filled, of each game in the
 cross-play figures: no two games share a line style and marker."""
-CROSSPLAY_OFFSET = 0.15
+CROSSPLAY_OFFSET = 0.1
 """Sideways offset between the games' points, as a share of the smallest step of x, so
 that a game at the same success as another (the learned pursuers against the rule
 evader and against the learned one) does not hide it."""

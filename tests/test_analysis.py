@@ -737,7 +737,7 @@ def test_crossplay_games_get_paired_intervals_and_a_comparison_with_the_rule_pur
 
     styles = [(style, marker) for _, style, marker, _ in figures.CROSSPLAY_STYLE.values()]
     assert len(set(styles)) == len(styles)
-    assert figures._offsets([1, 5, 10], 3).tolist() == pytest.approx([-0.6, 0.0, 0.6])
+    assert figures._offsets([1, 5, 10], 3).tolist() == pytest.approx([-0.4, 0.0, 0.4])
 
 
 def test_a_verdicts_table_left_empty_says_why(tmp_path):
