@@ -137,7 +137,53 @@ def broken_links(page: Path, root: Path = ROOT) -> list[str]:
     return problems
 
 
+_OPENING_FENCE = re.compile(r"^ {0,3}(`{3,}|~{3,})([^`]*)$")
+
+
+def bad_fences(text: str) -> list[str]:
+    """Every fence that does not close as CommonMark closes one, 'line N: why': a fence
+    with text after it inside a block (a renderer reads it as code and the block runs
+    on), an opening fence with a backtick in its info string, a block never closed."""
+    problems, open_at, fence = [], None, ""
+    for number, line in enumerate(text.splitlines(), 1):
+        if open_at is None:
+            m = _OPENING_FENCE.match(line)
+            if m:
+                open_at, fence = number, m.group(1)
+            elif re.match(r"^ {0,3}```", line):
+                problems.append(f"line {number}: an opening fence with a backtick after it")
+            continue
+        stripped = line.strip()
+        if stripped.startswith(fence[0] * 3):
+            run = len(stripped) - len(stripped.lstrip(fence[0]))
+            if run >= len(fence) and not stripped[run:].strip():
+                open_at = None
+            elif run >= len(fence):
+                problems.append(
+                    f"line {number}: a closing fence with text after it does not close the "
+                    f"block opened on line {open_at}: {line.strip()[:40]!r}"
+                )
+    if open_at is not None:
+        problems.append(f"line {open_at}: a code block that is never closed")
+    return problems
+
+
 # -- the pages --------------------------------------------------------------------------
+def test_fence_checker_finds_a_closing_fence_with_text_after_it():
+    good = "text\n\n```bash\nls\n```\n\n~~~\ncode\n~~~\n\n````\n```\n````\n"
+    assert bad_fences(good) == []
+    run_on = "```bash\nls\n``` Then some prose.\nmore\n```\n"
+    (problem,) = bad_fences(run_on)
+    assert problem.startswith("line 3: a closing fence with text after it")
+    assert bad_fences("```\ncode\n") == ["line 1: a code block that is never closed"]
+    assert bad_fences("``` a `span` ```\n") == ["line 1: an opening fence with a backtick after it"]
+
+
+@pytest.mark.parametrize("page", PAGES, ids=lambda p: str(p.relative_to(ROOT)))
+def test_every_code_fence_is_well_formed(page):
+    assert bad_fences(page.read_text(encoding="utf-8")) == []
+
+
 def test_pages_exist():
     names = {p.relative_to(ROOT).as_posix() for p in PAGES}
     assert {"README.md", "docs/rules.md", "benchmarks/README.md"} <= names
