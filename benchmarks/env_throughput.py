@@ -215,21 +215,22 @@ def make_batched(
         run=lambda: advance(steps),
         warmup=lambda: advance(warmup_steps),
         build_s=build_s,
-        mujoco_timer=None if physical is None else _step_timer(env.physics.data),
+        mujoco_timer=None if physical is None else _step_timer(env.dynamics.mj_models()),
     )
 
 
-def _step_timer(data) -> Callable[[], float]:
-    """A function that returns the seconds MuJoCo's `mj_step` took on `data` since its
-    last call (MuJoCo's mjTIMER_STEP)."""
+def _step_timer(models) -> Callable[[], float]:
+    """A function that returns the seconds MuJoCo's `mj_step` took on the datas of
+    `models` ((model, data) pairs) since its last call (MuJoCo's mjTIMER_STEP)."""
     import mujoco
 
-    timer = data.timer[mujoco.mjtTimer.mjTIMER_STEP]
+    timers = [data.timer[mujoco.mjtTimer.mjTIMER_STEP] for _, data in models]
 
     def seconds() -> float:
-        spent = float(timer.duration)
-        timer.duration = 0.0
-        timer.number = 0
+        spent = sum(float(timer.duration) for timer in timers)
+        for timer in timers:
+            timer.duration = 0.0
+            timer.number = 0
         return spent
 
     return seconds

@@ -8,11 +8,11 @@ PettingZoo `ParallelEnv` over one of them, built as PettingZoo's own envs are by
 | layer                     | what lives there                                              |
 |---------------------------|---------------------------------------------------------------|
 | `crs_mujoco.game`         | the pure rules: config, moves, sensor, masks, rewards, core step |
-| `crs_mujoco.sim`          | MuJoCo: MJCF composition and tiling, `BatchedPursuit`, the PettingZoo env |
+| `crs_mujoco.sim`          | MuJoCo: MJCF composition and tiling (`sim.mjcf`), the dynamics behind one seam (`sim.dynamics`: `sim.grid`, `sim.physical`), `BatchedPursuit`, the PettingZoo env |
 | `crs_mujoco.learn`        | the learner protocol, CRS-DQN, the lockstep trainer           |
 | `crs_mujoco.record`       | episode traces, MCAP logs, offscreen videos                   |
 | `crs_mujoco.experiments`  | presets, run folders, sweeps, rollouts                        |
-| `crs_mujoco.cli.main`          | the `crs-mujoco` command line                                 |
+| `crs_mujoco.cli`          | the `crs-mujoco` command line (entry point `crs_mujoco.cli:console_main`) |
 """
 
 from crs_mujoco.game.config import EnvConfig

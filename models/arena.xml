@@ -3,7 +3,7 @@
   boundary="wall"), a light and the top-down orthographic camera.
 
   The lattice spans 0..L x 0..W cells; one cell is one metre and one control step is
-  one `timestep`.  Python (crs_mujoco/sim/physics.py) resizes the floor, boundary lines,
+  one `timestep`.  Python (crs_mujoco/sim/mjcf.py) resizes the floor, boundary lines,
   walls and camera to the configured arena size and attaches the agents; every
   other number here (heights, thicknesses, colours, solver options) is read from this
   file.
@@ -53,7 +53,7 @@
     <geom name="wall_east" class="wall"/>
     <!-- looks straight down; pos and fovy (the orthographic extent, metres) are set
          from the arena size so that the whole arena is framed.  It is made
-         orthographic when the model is compiled (crs_mujoco/sim/physics.py): dm_control's
+         orthographic when the model is compiled (crs_mujoco/sim/mjcf.py): dm_control's
          MJCF schema does not know the `orthographic` attribute yet. -->
     <camera name="top" mode="fixed" fovy="1" pos="0 0 50"
             xyaxes="1 0 0 0 1 0"/>

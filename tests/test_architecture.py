@@ -171,3 +171,74 @@ def test_the_checker_sees_lazy_imports_and_circles(tmp_path):
     path.write_text(source)
     found = _imports(path, "crs_mujoco.game.core", _modules())
     assert found == {"crs_mujoco.learn.trainer"}
+
+
+# -- the dynamics seam (crs_mujoco/sim/dynamics.py) -------------------------------------
+
+SEAM = {
+    "crs_mujoco.sim.grid": "GridDynamics",
+    "crs_mujoco.sim.physical": "PhysicalDynamics",
+}
+"""The implementations of `sim.dynamics.Dynamics`."""
+
+
+def test_both_dynamics_implement_the_protocol_with_its_signatures():
+    import importlib
+    import inspect
+
+    from crs_mujoco.sim.dynamics import Dynamics
+
+    wanted = {
+        name: inspect.signature(member)
+        for name, member in vars(Dynamics).items()
+        if callable(member) and not name.startswith("_")
+    }
+    assert set(wanted) >= {"place", "step", "sync", "snapshot", "restore", "obstacles", "sight"}
+    for module, name in SEAM.items():
+        cls = getattr(importlib.import_module(module), name)
+        assert hasattr(cls, "draws") or "draws" in inspect.getsource(cls), name
+        for method, signature in wanted.items():
+            got = inspect.signature(getattr(cls, method))
+            assert list(got.parameters) == list(signature.parameters), (name, method)
+
+
+DYNAMICS_CLASSES = {"GridDynamics", "PhysicalDynamics", "PhysicalArenas", "TiledPhysics"}
+
+
+def _mode_tests(source: str, flags=("physical", "physics", "dynamics")) -> list[int]:
+    """The lines where code asks which dynamics it has: reads a `.physical` flag,
+    compares something named in `flags` (`physics is None`, `dynamics == "grid"`), or
+    tests an object against a dynamics class."""
+    lines = []
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Attribute) and node.attr == "physical" and "physical" in flags:
+            lines.append(node.lineno)
+        elif isinstance(node, ast.Compare):
+            names = {n.id for n in ast.walk(node) if isinstance(n, ast.Name)}
+            names |= {n.attr for n in ast.walk(node) if isinstance(n, ast.Attribute)}
+            if names & set(flags):
+                lines.append(node.lineno)
+        elif isinstance(node, ast.Call) and getattr(node.func, "id", None) == "isinstance":
+            if {n.id for n in ast.walk(node.args[1]) if isinstance(n, ast.Name)} & DYNAMICS_CLASSES:
+                lines.append(node.lineno)
+    return sorted(set(lines))
+
+
+def test_the_batched_shell_and_the_core_never_ask_which_dynamics_they_have():
+    """`BatchedPursuit` branched on `self.physical` nine times and `core.transition` on
+    `physics is None`: the shell holds one `Dynamics` and the core reads one `Measured`.
+    (The core still reads the config's units, `config.physical`: positions are metres
+    in the physical mode, docs/rules.md.)"""
+    assert _mode_tests((ROOT / "crs_mujoco/sim/batched.py").read_text()) == []
+    core = (ROOT / "crs_mujoco/game/core.py").read_text()
+    assert _mode_tests(core, flags=("physics", "dynamics")) == []
+    # the check sees what it looks for
+    asks = (
+        "if self.physical:\n    pass\n",
+        "if config.physical:\n    pass\n",
+        "x = physics is None\n",
+        "y = cfg.dynamics == 'grid'\n",
+        "ok = isinstance(d, PhysicalDynamics)\n",
+    )
+    for source in asks:
+        assert _mode_tests(source) == [1], source

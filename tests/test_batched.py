@@ -199,9 +199,9 @@ def test_reset_without_seed_moves_on_to_the_next_episode_of_the_stream():
 def test_qpos_equals_the_lattice_positions_after_every_step_and_reset(cfg):
     env = BatchedPursuit(cfg, 3)
     env.reset(seed=[1, 2, 3])
-    qpos = env.physics.qpos
+    qpos = env.dynamics.qpos
     assert qpos.shape == (3, cfg.n_agents, 2)
-    assert np.shares_memory(qpos, env.physics.data.qpos)
+    assert np.shares_memory(qpos, env.dynamics.data.qpos)
     np.testing.assert_array_equal(qpos, lattice(env))
     rng = np.random.default_rng(1)
     resets = 0
@@ -209,25 +209,25 @@ def test_qpos_equals_the_lattice_positions_after_every_step_and_reset(cfg):
     for _ in range(100):
         res = env.step(*random_moves(env.obs, rng))
         resets += int(res.info["done"].sum())
-        np.testing.assert_array_equal(env.physics.qpos, lattice(env))
-        np.testing.assert_array_equal(env.physics.qpos, np.rint(env.physics.qpos))
+        np.testing.assert_array_equal(env.dynamics.qpos, lattice(env))
+        np.testing.assert_array_equal(env.dynamics.qpos, np.rint(env.dynamics.qpos))
         if cfg.boundary == "wall":
             assert (qpos[..., 0] >= 1).all() and (qpos[..., 0] <= L - 1).all()
             assert (qpos[..., 1] >= 1).all() and (qpos[..., 1] <= W - 1).all()
     assert resets > 0
     env.reset(seed=[4, 5, 6])
-    np.testing.assert_array_equal(env.physics.qpos, lattice(env))
+    np.testing.assert_array_equal(env.dynamics.qpos, lattice(env))
 
 
 def test_each_step_is_one_control_period_of_mujoco_time():
     cfg = replace(CONFIGS["default"], physics_substeps=3)
     env = BatchedPursuit(cfg, 2)
     env.reset(seed=[0, 1])
-    t0 = env.physics.data.time
+    t0 = env.dynamics.data.time
     for n in range(1, 6):
         env.step(np.full((2, 2), 1), np.full((2, 1), 8))
-        assert env.physics.data.time == pytest.approx(t0 + n * env.physics.period_s, abs=1e-9)
-    assert env.physics.period_s == pytest.approx(1.0)
+        assert env.dynamics.data.time == pytest.approx(t0 + n * env.dynamics.period_s, abs=1e-9)
+    assert env.dynamics.period_s == pytest.approx(1.0)
 
 
 # -- auto-reset -----------------------------------------------------------------------
@@ -367,7 +367,7 @@ def test_moves_of_agents_out_of_play_are_ignored():
         r2 = test.step(pa_junk, ea_junk)
         np.testing.assert_array_equal(test.state.pursuer_pos[:, 0], before_p)
         np.testing.assert_array_equal(test.state.evader_pos[:, 0], before_e)
-        np.testing.assert_array_equal(test.physics.qpos, lattice(test))
+        np.testing.assert_array_equal(test.dynamics.qpos, lattice(test))
         assert (r2.pursuer_reward[:, 0] == 0).all() and (r2.evader_reward[:, 0] == 0).all()
         for side in ("pursuer_terms", "evader_terms"):
             for value in r2.info[side].values():
@@ -413,14 +413,14 @@ HOVER_E = np.full((2, 1), 8)
     ],
 )
 def test_bad_actions_raise_clear_errors_and_change_nothing(env2, pa, ea, error, match):
-    qpos = env2.physics.qpos.copy()
+    qpos = env2.dynamics.qpos.copy()
     state = env2.state
     with pytest.raises(error, match=match):
         env2.step(pa, ea)
     assert env2.state is state
     assert (env2.state.t == 0).all()
-    np.testing.assert_array_equal(env2.physics.qpos, qpos)
-    assert env2.physics.data.time == 0.0
+    np.testing.assert_array_equal(env2.dynamics.qpos, qpos)
+    assert env2.dynamics.data.time == 0.0
 
 
 def test_in_range_actions_of_any_integer_kind_are_accepted(env2):

@@ -17,6 +17,7 @@ from hypothesis import strategies as st
 
 from crs_mujoco.game import core
 from crs_mujoco.game.config import EnvConfig
+from crs_mujoco.game.motion import on_lattice
 from crs_mujoco.game.moves import EVADER_MOVES, PURSUER_MOVES
 from crs_mujoco.game.sensor import DELAYED, FRESH, MISSING
 
@@ -41,6 +42,12 @@ def config(**overrides) -> EnvConfig:
     return EnvConfig(**base)
 
 
+def lattice(cfg, pursuer_moved_to, evader_moved_to):
+    """What the lattice measures of moves that took the bodies to these cells."""
+    both = np.concatenate([pursuer_moved_to, evader_moved_to], 1)
+    return on_lattice(cfg, both, pursuer_moved_to.shape[1])
+
+
 def make_state(cfg, pursuers, evaders, pursuer_in_play=None, evader_in_play=None):
     """A one-env State at t = 0; agents marked out of play are flagged as having left."""
     state = core.initial_state(
@@ -60,7 +67,7 @@ def step(cfg, state, pursuer_moves, evader_moves):
     agents in play only."""
     pm = np.array([pursuer_moves], dtype=np.int64) * state.pursuer_in_play[..., None]
     em = np.array([evader_moves], dtype=np.int64) * state.evader_in_play[..., None]
-    return core.transition(cfg, state, state.pursuer_pos + pm, state.evader_pos + em)
+    return core.transition(cfg, state, lattice(cfg, state.pursuer_pos + pm, state.evader_pos + em))
 
 
 def ref_pursuer_shaping(dp, rc=4.0, rd=10.0):
@@ -590,7 +597,7 @@ def test_terminations_and_truncations_are_per_env_in_a_batch():
         np.array([[(6, 5)], [(10, 10)]], dtype=np.int64),
     )
     moved_p = state.pursuer_pos + np.array([[E, HOVER], [E, HOVER]])
-    _, tr, _ = core.transition(cfg, state, moved_p, state.evader_pos)
+    _, tr, _ = core.transition(cfg, state, lattice(cfg, moved_p, state.evader_pos))
     assert tr.terminated.tolist() == [True, False]
     assert tr.truncated.tolist() == [False, True]
     assert tr.outcome.tolist() == [core.CAPTURED_ALL, core.TRUNCATED]
@@ -805,7 +812,7 @@ def test_transition_equals_the_spec_written_agent_by_agent(episode):
         was_p, was_e = state.pursuer_in_play.copy(), state.evader_in_play.copy()
         moved_p = state.pursuer_pos + PURSUER_MOVES[np.array([a_p])] * was_p[..., None]
         moved_e = state.evader_pos + EVADER_MOVES[np.array([a_e])] * was_e[..., None]
-        state, tr, _ = core.transition(cfg, state, moved_p, moved_e)
+        state, tr, _ = core.transition(cfg, state, lattice(cfg, moved_p, moved_e))
         steps += 1
         np.testing.assert_allclose(tr.pursuer_reward[0], pr, rtol=0, atol=1e-9)
         np.testing.assert_allclose(tr.evader_reward[0], er, rtol=0, atol=1e-9)

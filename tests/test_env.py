@@ -613,7 +613,7 @@ def blob_cell(frame: np.ndarray, config: EnvConfig, colour: str) -> tuple[float,
     h, w = frame.shape[:2]
     L, W = config.arena_size
     # The top camera is orthographic, centred on the arena, its vertical extent
-    # fovy = max(L, W) * margin; models/arena.xml and physics.compose_env_mjcf. The view
+    # fovy = max(L, W) * margin; models/arena.xml and mjcf.compose_env_mjcf. The view
     # lies below the caption band (record/video.py), at the frame's width.
     from crs_mujoco.record.caption import caption_rows
 

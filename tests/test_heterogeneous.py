@@ -11,6 +11,7 @@ import pytest
 
 from crs_mujoco import BatchedPursuit, EnvConfig
 from crs_mujoco.game import core
+from crs_mujoco.game.motion import on_lattice
 from crs_mujoco.game.params import Params, as_params, batch_params
 from crs_mujoco.game.sensor import DELAYED, FRESH, MISSING
 
@@ -107,7 +108,7 @@ def test_shaping_and_the_boundary_penalty_use_each_pursuers_radii_and_the_evader
     state = core.initial_state(params, np.array([[[1, 20], [30, 20]]]), np.array([[[36, 20]]]))
     # pursuer 0 pushes into the west wall (stopped: penalty); pursuer 1 moves to 33
     new, tr, _ = core.transition(
-        params, state, np.array([[[0, 20], [33, 20]]]), np.array([[[36, 20]]])
+        params, state, on_lattice(params, np.array([[[0, 20], [33, 20], [36, 20]]]), 2)
     )
     # pursuer 0 at (1, 20) is 35 cells from the evader: beyond its rd = 8 -> far shaping
     assert tr.pursuer_terms["reward/shaping"][0, 0] == pytest.approx(-(8 - 4) / 4)

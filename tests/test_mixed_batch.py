@@ -61,7 +61,7 @@ def test_mixed_batch_equals_each_env_alone():
         obs = r.obs
     assert resets >= 6  # episodes ended and restarted, with each env's own max_steps
     np.testing.assert_array_equal(
-        batch.physics.qpos, np.concatenate([batch.state.pursuer_pos, batch.state.evader_pos], 1)
+        batch.dynamics.qpos, np.concatenate([batch.state.pursuer_pos, batch.state.evader_pos], 1)
     )
 
 
@@ -83,7 +83,7 @@ def test_truncation_follows_each_envs_own_max_steps():
 
 def test_walls_are_built_only_in_the_walled_tiles():
     env = BatchedPursuit([BASE, dataclasses.replace(BASE, boundary="wall")], 2)
-    names = [env.physics.model.geom(i).name for i in range(env.physics.model.ngeom)]
+    names = [env.dynamics.model.geom(i).name for i in range(env.dynamics.model.ngeom)]
     assert not any(n.startswith("block_0/env_0/wall") for n in names)
     assert sum(n.startswith("block_0/env_1/wall") for n in names) == 4
 

@@ -365,10 +365,14 @@ def test_the_arena_holds_every_contact_with_room_to_spare(config):
     assert arenas.data.maxuse_arena < arenas.model.narena / 2
 
 
-def test_an_arena_too_small_for_the_contacts_is_an_error_not_a_dropped_contact(monkeypatch):
+def test_an_arena_too_small_for_the_contacts_is_an_error_not_a_dropped_contact(
+    monkeypatch, tmp_path
+):
     """MuJoCo only warns when contacts or constraints do not fit, and drops them: the
     physical step raises instead of going on with a wrong step."""
-    from crs_mujoco.sim import physics
+    from crs_mujoco.sim import mjcf as physics
+
+    monkeypatch.chdir(tmp_path)  # where MuJoCo may write its MUJOCO_LOG.TXT
 
     monkeypatch.setattr(physics, "ARENA_BASE", 16_000)  # room for the stack, not the contacts
     monkeypatch.setattr(physics, "CONTACT_BYTES", 0)
@@ -384,7 +388,7 @@ def test_a_physical_model_beyond_the_broad_phase_is_refused_before_it_is_built()
     walled arenas of 7). Refused with a one-line error before any arena is composed."""
     import time
 
-    from crs_mujoco.sim.physics import build_model
+    from crs_mujoco.sim.mjcf import build_model
 
     began = time.perf_counter()
     with pytest.raises(ValueError, match="65535") as err:

@@ -95,8 +95,8 @@ def test_an_agent_leaves_play_when_its_centre_leaves_the_open_arena_and_holds_st
     penalty = -(cfg.rd - cfg.rc) / cfg.rc
     assert out.info["pursuer_terms"]["reward/boundary"][0, 0] == penalty
     left_at = out.info["pursuer_pos"][0, 0].copy()
-    geom = env.physics._geom_of_agent[0, 0]
-    assert env.physics.model.geom_contype[geom] == 0 == env.physics.model.geom_conaffinity[geom]
+    geom = env.dynamics.arenas._geom_of_agent[0, 0]
+    assert env.dynamics.arenas.model.geom_contype[geom] == 0 == env.dynamics.arenas.model.geom_conaffinity[geom]
     for _ in range(3):
         out = env.step(*moves(env, [EAST, HOVER], [HOVER]))
         assert np.array_equal(out.info["pursuer_pos"][0, 0], left_at)

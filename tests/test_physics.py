@@ -1,4 +1,5 @@
-"""The tiled MuJoCo model and the grid-exact dynamics (`crs_mujoco.sim.physics`)."""
+"""The tiled MuJoCo model (`crs_mujoco.sim.mjcf`) and the grid-exact dynamics
+(`crs_mujoco.sim.grid`)."""
 
 from __future__ import annotations
 
@@ -10,10 +11,10 @@ import numpy as np
 import pytest
 
 from crs_mujoco import EnvConfig
-from crs_mujoco.sim.physics import (
+from crs_mujoco.sim.grid import GridDynamics
+from crs_mujoco.sim.mjcf import (
     TILE_BLOCK,
     TOP_CAMERA,
-    TiledPhysics,
     agent_names,
     build_model,
     env_spec,
@@ -42,8 +43,8 @@ def prefix(b: int) -> str:
 
 
 @pytest.fixture(scope="module", params=["exit", "wall"])
-def tiled(request) -> TiledPhysics:
-    return TiledPhysics(replace(CFG, boundary=request.param), 5)
+def tiled(request) -> GridDynamics:
+    return GridDynamics(replace(CFG, boundary=request.param), 5)
 
 
 # -- composition ----------------------------------------------------------------------
@@ -76,7 +77,7 @@ def test_num_envs_arenas_each_with_its_agents(tiled):
 
 
 def test_envs_beyond_one_tile_block_are_named_in_the_next_block():
-    model = TiledPhysics(EnvConfig(arena_size=(10, 10)), TILE_BLOCK + 1).model
+    model = GridDynamics(EnvConfig(arena_size=(10, 10)), TILE_BLOCK + 1).model
     assert model.geom(f"block_1/env_{TILE_BLOCK}/floor").id >= 0
     assert model.joint(f"block_1/env_{TILE_BLOCK}/evader_0/y").id >= 0
     assert sum(n.endswith("/floor") for n in names(model, "geom")) == TILE_BLOCK + 1
@@ -114,7 +115,7 @@ def test_pursuers_and_evaders_have_different_colours(tiled):
 
 def test_walls_exist_only_with_the_wall_boundary():
     for boundary, count in (("exit", 0), ("wall", 4)):
-        model = TiledPhysics(replace(CFG, boundary=boundary), 3).model
+        model = GridDynamics(replace(CFG, boundary=boundary), 3).model
         geoms = names(model, "geom")
         for b in range(3):
             walls = [g for g in geoms if g.startswith(f"{prefix(b)}wall_")]
@@ -126,7 +127,7 @@ def test_walls_exist_only_with_the_wall_boundary():
 
 
 def test_walls_stand_on_the_arena_edges():
-    physics = TiledPhysics(replace(CFG, boundary="wall"), 2)
+    physics = GridDynamics(replace(CFG, boundary="wall"), 2)
     model, data = physics.model, physics.data
     mujoco.mj_forward(model, data)
     L, W = CFG.arena_size
@@ -181,7 +182,7 @@ def test_top_camera_is_orthographic_per_env_and_frames_its_arena(tiled):
 # -- tiling ---------------------------------------------------------------------------
 
 
-def static_boxes(physics: TiledPhysics, b: int) -> np.ndarray:
+def static_boxes(physics: GridDynamics, b: int) -> np.ndarray:
     """World-frame (x0, y0, x1, y1) of every floor, boundary and wall geom of env b."""
     model, data = physics.model, physics.data
     out = []
@@ -197,7 +198,7 @@ def static_boxes(physics: TiledPhysics, b: int) -> np.ndarray:
 @pytest.mark.parametrize("num_envs", [2, 5, 7])
 def test_arenas_do_not_overlap(num_envs):
     cfg = replace(CFG, boundary="wall")
-    physics = TiledPhysics(cfg, num_envs)
+    physics = GridDynamics(cfg, num_envs)
     mujoco.mj_forward(physics.model, physics.data)
     L, W = cfg.arena_size
     origins = tile_origins(num_envs, cfg.arena_size)
@@ -219,7 +220,7 @@ def test_arenas_do_not_overlap(num_envs):
 
 
 def test_bodies_sit_at_their_env_origin_plus_qpos():
-    physics = TiledPhysics(CFG, 4)
+    physics = GridDynamics(CFG, 4)
     rng = np.random.default_rng(0)
     pos = rng.integers(1, 20, size=(4, CFG.n_agents, 2))
     physics.set_positions(pos)
@@ -237,7 +238,7 @@ def test_bodies_sit_at_their_env_origin_plus_qpos():
 @pytest.mark.parametrize("substeps", [1, 3, 4])
 def test_advance_returns_old_position_plus_displacement_through_mj_step(substeps):
     cfg = replace(CFG, physics_substeps=substeps)
-    physics = TiledPhysics(cfg, 3)
+    physics = GridDynamics(cfg, 3)
     assert physics.period_s == pytest.approx(1.0)
     assert physics.model.opt.timestep == pytest.approx(1.0 / substeps)
     rng = np.random.default_rng(substeps)
@@ -258,7 +259,7 @@ def test_advance_returns_old_position_plus_displacement_through_mj_step(substeps
 
 
 def test_advance_with_zero_displacement_keeps_every_body_in_place():
-    physics = TiledPhysics(CFG, 2)
+    physics = GridDynamics(CFG, 2)
     pos = np.arange(2 * CFG.n_agents * 2).reshape(2, CFG.n_agents, 2)
     physics.set_positions(pos)
     np.testing.assert_array_equal(physics.advance(np.zeros_like(pos)), pos)
@@ -266,7 +267,7 @@ def test_advance_with_zero_displacement_keeps_every_body_in_place():
 
 
 def test_advance_moves_only_the_bodies_it_is_told_to():
-    physics = TiledPhysics(CFG, 3)
+    physics = GridDynamics(CFG, 3)
     pos = np.full((3, CFG.n_agents, 2), 10)
     physics.set_positions(pos)
     disp = np.zeros_like(pos)
@@ -278,7 +279,7 @@ def test_advance_moves_only_the_bodies_it_is_told_to():
 
 
 def test_grid_dynamics_disables_forces_and_contacts():
-    model = TiledPhysics(replace(CFG, boundary="wall"), 2).model
+    model = GridDynamics(replace(CFG, boundary="wall"), 2).model
     flags = model.opt.disableflags
     for bit in ("mjDSBL_GRAVITY", "mjDSBL_CONTACT", "mjDSBL_ACTUATION", "mjDSBL_CONSTRAINT"):
         assert flags & int(getattr(mujoco.mjtDisableBit, bit))
@@ -307,7 +308,7 @@ def test_the_grid_arena_grows_linearly_with_the_envs():
     """MuJoCo's default arena grew with the square of the model (1.8 GB at 1024 envs,
     27 GB at 4096: 'Could not allocate memory' from 4,080 envs). The grid dynamics
     needs only its stack, linear in the dofs: sized so, and it suffices."""
-    small, large = (TiledPhysics(CFG, n) for n in (16, 256))
+    small, large = (GridDynamics(CFG, n) for n in (16, 256))
     assert large.model.narena < 4 << 20  # 2.6 MB here: 256 envs of 5 agents
     grown = (large.model.narena - (1 << 20)) / (small.model.narena - (1 << 20))
     assert grown == pytest.approx(16.0, rel=0.05)

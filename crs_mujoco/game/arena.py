@@ -10,7 +10,7 @@ lattice point is inside iff 0 < x < L and 0 < y < W (docs/rules.md: World).
 | where are the four boundaries?    | `Arena.sides`: the segments x = 0, x = L, y = 0, y = W | the MJCF composition (drawn lines, wall geoms) |
 | what outline is drawn?            | `Arena.outline`: the corners, counter-clockwise | the MCAP scene |
 | where is the middle, how large?   | `Arena.centre`, `Arena.extent`                 | the cameras of the MJCF and the videos |
-| which obstacles?                  | `Arena.obstacles`: none in the grid rules; in the physical mode an episode's come from `game/obstacles.py` (a map's, or `random:N` drawn from the episode's stream), through `BatchedPursuit.obstacles(b)` | the start sampler (`starts.excluded_cells`), the MJCF composition (`physics.compose_env_mjcf`), the sensor (ray casts, `sim/sight.py`), the MCAP scene and the video (from the episode's trace) |
+| which obstacles?                  | `Arena.obstacles`: none in the grid rules; in the physical mode an episode's come from `game/obstacles.py` (a map's, or `random:N` drawn from the episode's stream), through `BatchedPursuit.obstacles(b)` | the start sampler (`starts.excluded_cells`), the MJCF composition (`sim.mjcf.compose_env_mjcf`), the sensor (ray casts, `sim/sight.py`), the MCAP scene and the video (from the episode's trace) |
 | can a pursuer see an evader?      | `Arena.line_of_sight`: None (nothing blocks) in the grid rules; the physical shell hands the core its ray casts' answer (`core.State.sight`) | the sensor |
 """
 

@@ -1,13 +1,14 @@
 """The pure batched game: state in, state out (docs/rules.md: One control step).
 
-`transition` applies one control step to a batch of envs given where the physics put
-the bodies; `observe` encodes what every agent sees; `initial_state` and `reset_where`
-start episodes. Nothing here holds state or draws randomness; the MuJoCo shell in
-`batched.py` calls these functions and owns the bodies.
+`transition` applies one control step to a batch of envs given what the dynamics
+measured of the moves; `observe` encodes what every agent sees; `initial_state` and
+`reset_where` start episodes. Nothing here holds state or draws randomness; the MuJoCo
+shell in `sim/batched.py` calls these functions and owns the bodies (through one
+`sim.dynamics.Dynamics`).
 
 Order of one step (docs/rules.md: One control step), for the agents in play at its start:
-1. every agent moves at once (the physics integrates the moves);
-   with `boundary="wall"` each coordinate is clipped into [1, L-1] / [1, W-1] as part
+1. every agent moves at once (the dynamics integrates the moves);
+   on the lattice with `boundary="wall"` each coordinate is clipped into [1, L-1] / [1, W-1] as part
    of the move: the wall stops the body, so the clipped cell is its new position for
    everything that follows (docs/rules.md: Readings where the paper is silent, 1);
 2. t <- t + 1 and the evaders' new true positions enter the history;
@@ -17,11 +18,14 @@ Order of one step (docs/rules.md: One control step), for the agents in play at i
 5. capture of evaders in play sharing a cell with pursuers in play;
 6. termination (no evader or no pursuer in play) or truncation (t == max_steps).
 
-In the physical mode (docs/rules.md: Physical mode) the shell hands `transition` what
-MuJoCo measured over the step (`PhysicsStep`): positions are float64 metres, a wall
-stops a body by contact (the penalty is paid where an agent touched one), an evader is
-captured when a pursuer came within `capture_radius` at any substep, and the sensor
-reads the line of sight the shell's ray casts found (`State.sight`).
+`transition` starts from what the dynamics measured over the step (`motion.Measured`,
+the same for both dynamics): where the bodies ended, which a wall stopped, which pairs
+met, their velocities and the line of sight. The grid's lattice measures by the rules
+above (`motion.on_lattice`); the physical mode (docs/rules.md: Physical mode) by
+MuJoCo: positions are float64 metres, a wall stops a body by contact (the penalty is
+paid where an agent touched one), an evader is captured when a pursuer came within
+`capture_radius` at any substep, and the sensor reads the ray casts' line of sight
+(`State.sight`). Nothing here asks which.
 """
 
 from __future__ import annotations
@@ -34,9 +38,10 @@ from typing import NamedTuple
 import numpy as np
 
 from crs_mujoco.game import masks, rewards, sensor, streams
-from crs_mujoco.game.arena import clip_to_walls, inside
+from crs_mujoco.game.arena import inside
 from crs_mujoco.game.arrays import all_last, any_last, count_last, rows
 from crs_mujoco.game.config import EnvConfig
+from crs_mujoco.game.motion import Measured
 from crs_mujoco.game.moves import EVADER_MOVES, HOVER, PURSUER_MOVES
 from crs_mujoco.game.observations import evader_observation, pursuer_observation
 from crs_mujoco.game.params import Params, as_params, by_mode
@@ -121,22 +126,6 @@ class Observation(NamedTuple):
     """Each pursuer's aim (nearest perceived evader)."""
     evader_aim: masks.Aim
     """Each evader's fled pursuer (nearest pursuer in play)."""
-
-
-class PhysicsStep(NamedTuple):
-    """What the physical shell measured over one control step (docs/rules.md: Physical mode)."""
-
-    closest: np.ndarray
-    """(B, NP, NE) float64: each pursuer-evader pair's smallest centre distance during
-    the step, metres (inf where the pair was too far apart for a capture)."""
-    touched: np.ndarray
-    """(B, NP + NE) bool: the agent touched a wall during the step."""
-    pursuer_vel: np.ndarray
-    """(B, NP, 2) float64 velocities at the end of the step, cells per control step."""
-    evader_vel: np.ndarray
-    """(B, NE, 2) float64."""
-    sight: np.ndarray | None
-    """(B, NP, NE) bool line of sight at the new positions; None: nothing blocks."""
 
 
 class Transition(NamedTuple):
@@ -411,54 +400,30 @@ def _mean_over(values: np.ndarray, where: np.ndarray) -> tuple[np.ndarray, np.nd
     return total / np.maximum(count, 1), count > 0
 
 
-def _boundary(wall, arena_size, moved, moved_to):
-    """Where the moves leave the bodies of (B, N) agents: (pos, blocked, exited).
+def _boundary(wall, arena_size, moved, pos, touched):
+    """Which of the (B, N) agents that moved left play or were stopped: (blocked, exited).
 
-    wall: True / False for every env, or (B,) bool per env.
+    A wall stopped those it touched (`Measured.touched`); without walls, an agent whose
+    position is outside the open arena has left play. wall: True / False for every env,
+    or (B,) bool per env.
     """
-    if not isinstance(wall, np.ndarray):
-        if wall:
-            pos = clip_to_walls(moved_to, arena_size)
-            moved_off = pos != moved_to
-            blocked = moved & (moved_off[..., 0] | moved_off[..., 1])
-            return pos, blocked, np.zeros_like(blocked)
-        exited = moved & ~inside(moved_to, arena_size)
-        return moved_to, exited, exited
-    walled = _boundary(True, arena_size, moved, moved_to)
-    exits = _boundary(False, arena_size, moved, moved_to)
-    w2, w3 = wall[:, None], wall[:, None, None]
-    return tuple(
-        np.where(w3 if a.ndim == 3 else w2, a, b) for a, b in zip(walled, exits, strict=True)
-    )
-
-
-def _physical_boundary(wall, arena_size, moved, moved_to, touched):
-    """`_boundary` for bodies the physics moved: a wall stopped those that touched it;
-    without walls, a centre outside the open arena has left play. (pos, blocked, exited)."""
-    walled = moved & touched
-    exits = moved & ~inside(moved_to, arena_size)
     if isinstance(wall, np.ndarray):
-        walled, exits = walled & wall[:, None], exits & ~wall[:, None]
-    elif wall:
-        exits = np.zeros_like(exits)
-    else:
-        walled = np.zeros_like(walled)
-    return moved_to, walled | exits, exits
+        walled = moved & touched & wall[:, None]
+        exits = moved & ~inside(pos, arena_size) & ~wall[:, None]
+        return walled | exits, exits
+    if wall:
+        return moved & touched, np.zeros_like(moved)
+    exits = moved & ~inside(pos, arena_size)
+    return exits, exits
 
 
 def transition(
-    config: EnvConfig | Params,
-    state: State,
-    pursuer_moved_to: np.ndarray,
-    evader_moved_to: np.ndarray,
-    physics: PhysicsStep | None = None,
+    config: EnvConfig | Params, state: State, measured: Measured
 ) -> tuple[State, Transition, Perception]:
-    """One control step, given where the moves took the bodies.
+    """One control step, given what the dynamics measured of the moves (`Measured`:
+    where the bodies ended, walls, meetings, velocities, sight; `motion.on_lattice`
+    measures old position + move on the lattice).
 
-    pursuer_moved_to: (B, NP, 2) int64 cells, old position + move for pursuers in play
-    (the old position for those out of play); evader_moved_to: (B, NE, 2) likewise.
-    In the physical mode they are float64 metres where the physics left the bodies, and
-    `physics` says what else it measured over the step.
     Returns the new state, what the step produced, and the sensor's view at the new
     time computed for the reward (pass it to `observe` to save recomputing it).
     """
@@ -472,15 +437,8 @@ def transition(
     moved = np.concatenate([p_moved, e_moved], 1)
 
     # 1 and 4 (where the step leaves a body): the exit rule removes, the wall stops.
-    moved_to = np.concatenate([pursuer_moved_to, evader_moved_to], 1)
-    if physics is None:
-        pos, blocked, exited = _boundary(params.wall, config.arena_size, moved, moved_to)
-        sight = None
-    else:
-        pos, blocked, exited = _physical_boundary(
-            params.wall, config.arena_size, moved, moved_to, physics.touched
-        )
-        sight = physics.sight
+    pos, sight = measured.pos, measured.sight
+    blocked, exited = _boundary(params.wall, config.arena_size, moved, pos, measured.touched)
     p_pos, e_pos = pos[:, :NP], pos[:, NP:]
 
     # 2. Time advances; the evaders' true positions enter the history.
@@ -509,13 +467,9 @@ def transition(
     penalty = rewards.boundary_penalty(blocked, rc, rd)
     in_play = moved & ~exited
 
-    # 5. Capture: evaders in play on a cell (at distance 0) with pursuers in play; in the
-    # physical mode, within capture_radius at some substep of the step.
-    if physics is None:
-        near = (true_d == 0).transpose(0, 2, 1)
-    else:
-        near = physics.closest <= config.capture_radius
-    same_cell = near & in_play[:, :NP, None] & in_play[:, None, NP:]
+    # 5. Capture: evaders in play that met pursuers in play (on one cell; in the physical
+    # mode, within capture_radius at some substep of the step).
+    same_cell = measured.met & in_play[:, :NP, None] & in_play[:, None, NP:]
     p_capture, e_capture, captured = rewards.capture_terms(same_cell, Params.col(params.r0, 2))
     in_play[:, NP:] &= ~captured
     p_in_play, e_in_play = in_play[:, :NP], in_play[:, NP:]
@@ -555,8 +509,8 @@ def transition(
         evader_exited=state.evader_exited | exited[:, NP:],
         pursuer_exited=state.pursuer_exited | exited[:, :NP],
         key=state.key,
-        pursuer_vel=None if physics is None else physics.pursuer_vel,
-        evader_vel=None if physics is None else physics.evader_vel,
+        pursuer_vel=None if measured.velocity is None else measured.velocity[:, :NP],
+        evader_vel=None if measured.velocity is None else measured.velocity[:, NP:],
         sight=sight,
         **_report_fields(perception.reports),
     )

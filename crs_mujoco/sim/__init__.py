@@ -1,1 +1,3 @@
-"""MuJoCo in the loop: MJCF composition and tiling, the batched shell, the PettingZoo env."""
+"""MuJoCo in the loop: MJCF composition and tiling (`mjcf`), the dynamics behind one seam
+(`dynamics`: the grid's lattice in `grid`, bodies with mass in `physical`), the batched
+shell (`batched`) and the PettingZoo env (`pettingzoo`)."""

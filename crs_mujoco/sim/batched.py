@@ -1,7 +1,9 @@
 """`BatchedPursuit`: many pursuit games in one MuJoCo model, stepped together.
 
-The rules come from `core` (pure functions); this shell owns the tiled MuJoCo
-model, the per-env seed streams and the automatic resets.
+The rules come from `core` (pure functions); how the bodies move, from one
+`sim.dynamics.Dynamics` (the grid's lattice or the physical bodies, chosen once from the
+config: the shell never asks which); this shell owns the per-env seed streams, the
+episodes' starts and the automatic resets.
 
 Seed stream (documented contract): episode e of env b draws its start positions from
 `np.random.default_rng(np.random.SeedSequence(entropy, spawn_key=(key, e)))`, where
@@ -30,12 +32,11 @@ from crs_mujoco.game.config import EnvConfig
 from crs_mujoco.game.core import Observation, State
 from crs_mujoco.game.masks import Aim
 from crs_mujoco.game.moves import HOVER
-from crs_mujoco.game.obstacles import episode_obstacles, map_names, parse_obstacles
 from crs_mujoco.game.params import batch_params
 from crs_mujoco.game.sensor import Perception
 from crs_mujoco.game.sides import EVADER, PURSUER
-from crs_mujoco.game.starts import StartSampler, excluded_cells, excluded_cells_of_boxes
-from crs_mujoco.sim.physics import TiledPhysics
+from crs_mujoco.game.starts import StartSampler
+from crs_mujoco.sim.dynamics import Dynamics, make_dynamics
 
 
 class StepResult(NamedTuple):
@@ -152,16 +153,9 @@ class BatchedPursuit:
         self.config = self.params.shape
         """The first env's config (every env shares its shape fields; see `params`)."""
         self.autoreset = autoreset
-        self.physical = self.config.physical
-        """Physical mode (docs/rules.md: Physical mode): `physics` is a `PhysicalArenas`."""
-        self._obstacle_kind, self._obstacle_arg = parse_obstacles(
-            self.config.obstacles, map_names(), "EnvConfig.obstacles"
-        )
-        self._excluded = None
-        if self.physical:
-            self.physics = self._physical_arenas()
-        else:
-            self.physics = TiledPhysics(self.params, self.num_envs)
+        self.dynamics: Dynamics = make_dynamics(self.params, self.num_envs)
+        """How the bodies move (`sim/dynamics.py`): the grid's lattice or, with
+        `dynamics="physical"` (docs/rules.md: Physical mode), bodies with mass."""
         # One start sampler per distinct config; env b uses sampler `_sampler_of[b]`.
         samplers: dict[EnvConfig, int] = {}
         self._sampler_of = np.array(
@@ -179,35 +173,6 @@ class BatchedPursuit:
         self._obs: Observation | None = None
         self._done = np.zeros(self.num_envs, dtype=bool)
 
-    def _physical_arenas(self):
-        """The physical shell, with the obstacle geoms of the config's map or boxes."""
-        from crs_mujoco.sim.obstacle_maps import load_map
-        from crs_mujoco.sim.physical import PhysicalArenas
-
-        cfg = self.config
-        items: list[dict] = []
-        if self._obstacle_kind == "map":
-            items = load_map(self._obstacle_arg, cfg.arena_size)
-            self._excluded = excluded_cells(items, cfg.arena_size, max(cfg.agent_radii))[None]
-        elif self._obstacle_kind == "random":  # placeholders until each episode draws its own
-            items = episode_obstacles(np.zeros((1, 2)), self._obstacle_arg, cfg.arena_size)[0]
-        return PhysicalArenas(self.params, self.num_envs, [items] * self.num_envs)
-
-    def _episode_obstacles(self, envs: np.ndarray, keys: np.ndarray | None) -> np.ndarray | None:
-        """Place the envs' obstacles of their new episodes (drawn from the episode's stream
-        for `random:N`); returns the start cells they exclude, (E, L + 1, W + 1) or None."""
-        if self._obstacle_kind != "random":
-            if self._excluded is None:
-                return None
-            return np.broadcast_to(self._excluded, (len(envs),) + self._excluded.shape[1:])
-        cfg = self.config
-        drawn = episode_obstacles(keys, self._obstacle_arg, cfg.arena_size)
-        for b, items in zip(envs, drawn):
-            self.physics.set_obstacles(int(b), items, forward=False)
-        centre = np.array([[o["center"] for o in items] for items in drawn])
-        half = np.array([[o["half_size"] for o in items] for items in drawn])
-        return excluded_cells_of_boxes(centre, half, cfg.arena_size, max(cfg.agent_radii))
-
     # -- state ------------------------------------------------------------------------
     def obstacles(self, env_index: int) -> list[dict]:
         """Env `env_index`'s obstacles in its current episode, as dicts (`game/obstacles.py`):
@@ -216,9 +181,7 @@ class BatchedPursuit:
             raise ValueError(
                 f"env_index={env_index!r} is invalid: expected an integer in 0..{self.num_envs - 1}"
             )
-        if self.physical:
-            return self.physics.obstacles(int(env_index))
-        return self.params.config_of(int(env_index)).arena.obstacles()
+        return self.dynamics.obstacles(int(env_index))
 
     @property
     def state(self) -> State:
@@ -244,8 +207,9 @@ class BatchedPursuit:
             "seed_key": self.seed_key.copy(),
             "done": self._done.copy(),
         }
-        if self.physical:
-            out["physics"] = self.physics.get_state()
+        saved = self.dynamics.snapshot()
+        if saved is not None:  # the bodies hold more than the state (the physical mode)
+            out["physics"] = saved
         return out
 
     def restore(self, snap: dict) -> None:
@@ -269,12 +233,7 @@ class BatchedPursuit:
             state = core.State(**vars(state), key=keys)
         # a snapshot from before the history was bounded by the episode: re-laid
         self._state = core.resize_history(state, self.params.history_len)
-        if self.physical:
-            if "physics" not in snap:
-                raise ValueError("snapshot holds no physics state: it is not of a physical env")
-            self.physics.set_state(snap["physics"])
-        else:
-            self._sync_bodies()
+        self.dynamics.restore(snap.get("physics"), self._state)
 
     def episode_seed(self, env: int, episode: int) -> np.random.SeedSequence:
         """The seed stream of env `env`'s episode `episode` (docs/rules.md: Seeds and episodes)."""
@@ -289,17 +248,17 @@ class BatchedPursuit:
     def _episode_keys(self, envs: np.ndarray) -> np.ndarray | None:
         """(len(envs), 2) uint32 stream keys of the envs' current episodes; None (keys of
         zeros) when no rule of the batch draws, which saves deriving them at every reset."""
-        if not sensor.model_for(self.params).draws and self._obstacle_kind != "random":
+        if not sensor.model_for(self.params).draws and not self.dynamics.draws:
             return None
         return streams.episode_keys(
             self.seed_entropy[envs], self.seed_key[envs], self.episode[envs]
         )
 
     def _fresh(self, envs: np.ndarray) -> State:
-        """The envs' new episodes at t = 0; in the physical mode their obstacles and bodies
-        are placed at once (the other envs' bodies are left as they are)."""
+        """The envs' new episodes at t = 0, their obstacles and bodies placed at once (the
+        other envs' bodies are left as they are)."""
         keys = self._episode_keys(envs)
-        excluded = self._episode_obstacles(envs, keys) if self.physical else None
+        excluded = self.dynamics.new_episodes(envs, keys)
         rngs = [self.episode_rng(b, self.episode[b]) for b in envs]
         if len(self.samplers) == 1:
             pursuers, evaders = self.sampler.sample_batch(rngs, excluded)
@@ -314,22 +273,9 @@ class BatchedPursuit:
                     [rngs[r] for r in rows], None if excluded is None else excluded[rows]
                 )
                 pursuers[rows], evaders[rows] = p, e
-        sight = None
-        if self.physical:
-            both = np.concatenate([pursuers, evaders], 1).astype(np.float64)
-            self.physics.place(envs, both, forward=False)
-            sight = self.physics.sight(envs)
+        self.dynamics.place(envs, pursuers, evaders)
+        sight = self.dynamics.sight(envs)
         return core.initial_state(self.params.take(envs), pursuers, evaders, keys, sight)
-
-    def _sync_bodies(self) -> None:
-        """The bodies after a step or a reset: the grid mode writes the state's cells into
-        them; the physical mode's bodies are the state, and those out of play hold still."""
-        state = self._state
-        if self.physical:
-            in_play = np.concatenate([state.pursuer_in_play, state.evader_in_play], 1)
-            self.physics.freeze(~in_play)
-            return
-        self.physics.set_team_positions(state.pursuer_pos, state.evader_pos)
 
     # -- API --------------------------------------------------------------------------
     def reset(self, seed: int | Sequence[int] | None = None) -> tuple[Observation, dict]:
@@ -391,20 +337,17 @@ class BatchedPursuit:
                 raise ValueError(
                     f"start_from: {name} must have shape {(self.num_envs, n, 2)}; got {np.shape(pos)}"
                 )
-        sight = None
-        if self.physical:
-            both = np.concatenate([pursuer_pos, evader_pos], 1).astype(np.float64)
-            self.physics.place(np.arange(self.num_envs), both)
-            sight = self.physics.sight()
+        self.dynamics.place(np.arange(self.num_envs), pursuer_pos, evader_pos)
+        sight = self.dynamics.sight()
         self._state = core.initial_state(self.params, pursuer_pos, evader_pos, state.key, sight)
-        self._sync_bodies()
+        self.dynamics.sync(self._state)
         self._obs = core.observe(self.params, self._state)
         self._done[:] = False
         return self._obs, self._info_of(self._state, self._obs)
 
     def _start(self) -> tuple[Observation, dict]:
         self._state = self._fresh(np.arange(self.num_envs))
-        self._sync_bodies()
+        self.dynamics.sync(self._state)
         self._obs = core.observe(self.params, self._state)
         self._done[:] = False
         return self._obs, self._info_of(self._state, self._obs)
@@ -470,18 +413,8 @@ class BatchedPursuit:
             if cfg.invalid_moves != "execute":
                 a = _enforce_masks(a, getattr(self.obs, side.key("mask")), in_play, side.name, cfg)
             moves.append(side.moves[a])  # agents out of play hover
-        NP = cfg.n_pursuers
-        if self.physical:
-            moved_to, closest, touched = self.physics.step(np.concatenate(moves, axis=1))
-            velocity = self.physics.velocity()
-            measured = core.PhysicsStep(
-                closest, touched, velocity[:, :NP], velocity[:, NP:], self.physics.sight()
-            )
-        else:
-            moved_to, measured = self.physics.advance(np.concatenate(moves, axis=1)), None
-        new_state, tr, perception = core.transition(
-            params, state, moved_to[:, :NP], moved_to[:, NP:], measured
-        )
+        measured = self.dynamics.step(np.concatenate(moves, axis=1))
+        new_state, tr, perception = core.transition(params, state, measured)
         final_obs = core.observe(params, new_state, perception)
         done = tr.terminated | tr.truncated
 
@@ -514,7 +447,7 @@ class BatchedPursuit:
             self._done = done
         self._state = new_state
         self._obs = obs
-        self._sync_bodies()
+        self.dynamics.sync(new_state)
         return StepResult(
             obs, tr.pursuer_reward, tr.evader_reward, tr.terminated, tr.truncated, final_obs, info
         )

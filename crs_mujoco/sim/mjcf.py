@@ -1,16 +1,14 @@
-"""MuJoCo in the loop: MJCF composition, tiling and the grid-exact dynamics.
+"""MJCF composition and tiling: the arenas of both dynamics as one compiled MjModel.
 
 `compose_env_mjcf` builds one arena with `n_pursuers` + `n_evaders` bodies from the
-files in `models/` with dm_control's `mjcf`; `TiledPhysics` tiles `num_envs` copies of it
+files in `models/` with dm_control's `mjcf`; `build_model` tiles `num_envs` copies of it
 into one compiled `MjModel`, arenas side by side and nothing crossing between them, so
-that one `mj_step` advances every env.
+that one `mj_step` advances every env. How the bodies then move is the dynamics'
+(`sim/grid.py`: the lattice; `sim/physical.py`: bodies with mass and contacts; the
+seam between them and the batched shell: `sim/dynamics.py`).
 
-Grid-exact dynamics (`dynamics="grid"`): a move of (dx, dy) cells is executed as the
-joint velocity (dx, dy) / period for one control period (`physics_substeps` MuJoCo
-steps of `timestep / physics_substeps`); with gravity, actuation, contacts and
-constraints disabled, Euler integrates that velocity exactly up to rounding, and the
-body is then snapped onto the lattice, so after every step `qpos` holds the integer
-positions exactly.
+The model's arena (MJCF `<size memory>`) is sized for what a step can need
+(`arena_bytes`), not by MuJoCo's own guess, which grows with the square of the model.
 """
 
 from __future__ import annotations
@@ -34,10 +32,7 @@ ARENA_GAP_CELLS = 4
 """Empty cells between neighbouring tiled arenas."""
 TILE_BLOCK = 32
 """Arenas per block when tiling (MjSpec attach grows quadratically in one flat spec)."""
-SNAP_TOLERANCE = 1e-6
-"""Largest drift (cells) from the lattice that the grid dynamics accepts before snapping."""
-
-_GRID_DISABLE = (
+GRID_DISABLE = (
     mujoco.mjtDisableBit.mjDSBL_GRAVITY
     | mujoco.mjtDisableBit.mjDSBL_ACTUATION
     | mujoco.mjtDisableBit.mjDSBL_CONTACT
@@ -45,6 +40,7 @@ _GRID_DISABLE = (
     | mujoco.mjtDisableBit.mjDSBL_SPRING
     | mujoco.mjtDisableBit.mjDSBL_DAMPER
 )
+"""What the grid dynamics' model turns off: it drives joint velocities itself (`sim/grid.py`)."""
 
 
 def _mjcf():
@@ -371,7 +367,7 @@ def build_model(
     _release_freed_memory()
     model.opt.timestep = period_s / config.physics_substeps
     if config.dynamics == "grid" and not physical:
-        model.opt.disableflags |= int(_GRID_DISABLE)
+        model.opt.disableflags |= int(GRID_DISABLE)
     return model
 
 
@@ -427,7 +423,7 @@ def check_arena(model: mujoco.MjModel, data: mujoco.MjData) -> None:
         raise RuntimeError(
             f"MuJoCo's arena of {model.narena} bytes was too small for the contacts of a "
             f"physical step ({data.ncon} contacts, {data.nefc} constraint rows): "
-            "crs_mujoco.sim.physics.arena_bytes undercounts them for this model"
+            "crs_mujoco.sim.mjcf.arena_bytes undercounts them for this model"
         )
 
 
@@ -477,75 +473,3 @@ def env_xml_header(child: mujoco.MjSpec) -> str:
         f'<headlight ambient="{vec(light.ambient)}" diffuse="{vec(light.diffuse)}" '
         f'specular="{vec(light.specular)}" active="{int(light.active)}"/></visual></mujoco>'
     )
-
-
-class TiledPhysics:
-    """One MjModel / MjData holding every env; agent positions as a (B, N, 2) view."""
-
-    def __init__(self, config: EnvConfig | Params, num_envs: int) -> None:
-        self.params = as_params(config)
-        config = self.params.shape
-        self.config = config
-        self.num_envs = num_envs
-        self.model = build_model(self.params, num_envs)
-        self.data = mujoco.MjData(self.model)
-        n_agents = config.n_agents
-        names = agent_names(config)
-        qpos_adr = np.empty((num_envs, n_agents, 2), dtype=np.int64)
-        dof_adr = np.empty((num_envs, n_agents, 2), dtype=np.int64)
-        for b in range(num_envs):
-            prefix = f"block_{b // TILE_BLOCK}/env_{b}/"
-            for j, name in enumerate(names):
-                for axis, joint_name in enumerate(("x", "y")):
-                    joint = self.model.joint(f"{prefix}{name}/{joint_name}")
-                    qpos_adr[b, j, axis] = joint.qposadr[0]
-                    dof_adr[b, j, axis] = joint.dofadr[0]
-        expected = np.arange(num_envs * n_agents * 2).reshape(qpos_adr.shape)
-        if not (np.array_equal(qpos_adr, expected) and np.array_equal(dof_adr, expected)):
-            raise RuntimeError("unexpected joint layout in the tiled model")
-        # Views: writing them writes MjData.
-        self.qpos = self.data.qpos.reshape(num_envs, n_agents, 2)
-        self.qvel = self.data.qvel.reshape(num_envs, n_agents, 2)
-        self.period_s = self.model.opt.timestep * config.physics_substeps
-        self._period = np.array(self.period_s)
-        """period_s as a 0-d array (cheaper to divide by than a Python float)."""
-
-    def advance(self, displacement: np.ndarray) -> np.ndarray:
-        """Drive every body by `displacement` cells over one control period through mj_step.
-
-        displacement: (B, N, 2) int64 cells. Returns the snapped (B, N, 2) int64 positions.
-        """
-        qpos, qvel = self.qpos, self.qvel
-        np.divide(displacement, self._period, out=qvel)
-        mujoco.mj_step(self.model, self.data, nstep=self.config.physics_substeps)
-        snapped = np.rint(qpos)
-        drift = (qpos - snapped).reshape(-1)
-        # The sum of squares bounds the largest drift from above (one dot product).
-        if drift @ drift > SNAP_TOLERANCE**2 and np.abs(drift).max() > SNAP_TOLERANCE:
-            raise RuntimeError(
-                f"grid dynamics drifted {np.abs(drift).max():g} cells off the lattice"
-            )
-        qvel.fill(0.0)
-        return snapped.astype(np.int64)
-
-    def set_positions(self, positions: np.ndarray) -> None:
-        """Write lattice positions (B, N, 2) int64 into qpos exactly."""
-        self.qpos[...] = positions
-
-    def set_team_positions(self, pursuer_pos: np.ndarray, evader_pos: np.ndarray) -> None:
-        """Write the pursuers' (B, NP, 2) and the evaders' (B, NE, 2) lattice positions."""
-        n = pursuer_pos.shape[1]
-        self.qpos[:, :n] = pursuer_pos
-        self.qpos[:, n:] = evader_pos
-
-    def update_kinematics(self) -> None:
-        """Recompute body poses from qpos (for rendering; mj_step's own pass precedes the snap)."""
-        mujoco.mj_kinematics(self.model, self.data)
-
-    def camera_name(self, env: int) -> str:
-        """Name of env `env`'s top-down camera in the tiled model."""
-        return f"block_{env // TILE_BLOCK}/env_{env}/{TOP_CAMERA}"
-
-    def world_origin(self) -> np.ndarray:
-        """(B, 2) world position of each env's lattice origin (metres)."""
-        return tile_origins(self.num_envs, self.config.arena_size)

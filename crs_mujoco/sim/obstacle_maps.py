@@ -22,7 +22,7 @@ __all__ = ["PREFIX", "load_map", "map_names"]
 @functools.lru_cache(maxsize=32)
 def _read(name: str) -> tuple[tuple[str, dict], ...]:
     """(geom name, obstacle dict) of every geom of map `name`."""
-    from crs_mujoco.sim.physics import _mjcf
+    from crs_mujoco.sim.mjcf import _mjcf
 
     names = map_names()
     if name not in names:

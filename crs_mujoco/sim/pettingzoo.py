@@ -65,7 +65,7 @@ from crs_mujoco.game.config import EnvConfig
 from crs_mujoco.game.rewards import TERMS
 from crs_mujoco.game.sides import side_of
 from crs_mujoco.sim.batched import BatchedPursuit
-from crs_mujoco.sim.physics import agent_names
+from crs_mujoco.sim.mjcf import agent_names
 
 OBS_LOW, OBS_HIGH = -1.0, 2.0
 """Bounds of the observation and state Boxes: positions / arena size stay within (-1, 2)

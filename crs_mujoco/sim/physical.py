@@ -27,7 +27,10 @@ touching the wall, and no collision sphere penetrates by more than the margin.
 `PhysicalArenas.step` returns the positions (float64 metres), each pursuer-evader
 pair's smallest centre distance over the step's substeps (for capture "at any
 substep") and whether each agent touched a wall during the step (for the boundary
-penalty). The tiled layout is measured against `mujoco.rollout` in
+penalty). `PhysicalDynamics` is the physical implementation of `sim.dynamics.Dynamics`
+over them: the config's obstacles (a map's, or `random:N` boxes drawn per episode from
+its stream, with the start cells they exclude), bodies placed at rest, agents out of
+play frozen, and a step measured as the core reads it (`game.motion.Measured`). The tiled layout is measured against `mujoco.rollout` in
 `benchmarks/physics_layout.py` (docs/performance.md: Physical mode: layout): on one
 thread it is the faster, and it needs no copy of the state per substep.
 """
@@ -40,10 +43,18 @@ import mujoco
 import numpy as np
 
 from crs_mujoco.game.config import EnvConfig
+from crs_mujoco.game.core import State
+from crs_mujoco.game.motion import Measured
 from crs_mujoco.game.moves import MAX_MOVE
-from crs_mujoco.game.obstacles import check_obstacle
+from crs_mujoco.game.obstacles import (
+    check_obstacle,
+    episode_obstacles,
+    map_names,
+    parse_obstacles,
+)
 from crs_mujoco.game.params import Params, as_params
-from crs_mujoco.sim.physics import (
+from crs_mujoco.game.starts import excluded_cells, excluded_cells_of_boxes
+from crs_mujoco.sim.mjcf import (
     OBSTACLE_HEIGHT,
     TILE_BLOCK,
     agent_names,
@@ -332,3 +343,87 @@ class PhysicalArenas:
         touched = (gap < self.radii).any(axis=0)
         touched &= self._walled[:, None] & ~self._frozen
         return touched
+
+
+class PhysicalDynamics:
+    """The physical dynamics of `config` (sim.dynamics.Dynamics) over `PhysicalArenas`:
+    obstacles from `EnvConfig.obstacles`, bodies placed at rest, agents out of play
+    frozen, a step measured for the core."""
+
+    def __init__(self, config: EnvConfig | Params, num_envs: int) -> None:
+        from crs_mujoco.sim.obstacle_maps import load_map
+
+        params = as_params(config)
+        cfg = params.shape
+        self.num_envs = num_envs
+        self.n_pursuers = cfg.n_pursuers
+        self.capture_radius = cfg.capture_radius
+        self._kind, self._arg = parse_obstacles(cfg.obstacles, map_names(), "EnvConfig.obstacles")
+        self.draws = self._kind == "random"
+        """Each episode draws its `random:N` boxes from its stream."""
+        self._excluded = None
+        items: list[dict] = []
+        if self._kind == "map":
+            items = load_map(self._arg, cfg.arena_size)
+            self._excluded = excluded_cells(items, cfg.arena_size, max(cfg.agent_radii))[None]
+        elif self.draws:  # placeholders until each episode draws its own
+            items = episode_obstacles(np.zeros((1, 2)), self._arg, cfg.arena_size)[0]
+        self._arena_size, self._clearance = cfg.arena_size, max(cfg.agent_radii)
+        self.arenas = PhysicalArenas(params, num_envs, [items] * num_envs)
+
+    def obstacles(self, env: int) -> list[dict]:
+        """Env `env`'s obstacles in its current episode, as dicts (metres)."""
+        return self.arenas.obstacles(int(env))
+
+    def new_episodes(self, envs: np.ndarray, keys: np.ndarray | None) -> np.ndarray | None:
+        """Place the envs' obstacles of their new episodes (drawn from the episode's stream
+        for `random:N`); returns the start cells they exclude, (E, L + 1, W + 1) or None."""
+        if not self.draws:
+            if self._excluded is None:
+                return None
+            return np.broadcast_to(self._excluded, (len(envs),) + self._excluded.shape[1:])
+        drawn = episode_obstacles(keys, self._arg, self._arena_size)
+        for b, items in zip(envs, drawn):
+            self.arenas.set_obstacles(int(b), items, forward=False)
+        centre = np.array([[o["center"] for o in items] for items in drawn])
+        half = np.array([[o["half_size"] for o in items] for items in drawn])
+        return excluded_cells_of_boxes(centre, half, self._arena_size, self._clearance)
+
+    def place(self, envs: np.ndarray, pursuer_pos: np.ndarray, evader_pos: np.ndarray) -> None:
+        """The envs' bodies at rest at their start positions (metres), all in play."""
+        both = np.concatenate([pursuer_pos, evader_pos], 1).astype(np.float64)
+        self.arenas.place(envs, both, forward=False)
+
+    def sight(self, envs: np.ndarray | None = None) -> np.ndarray | None:
+        """(E, NP, NE) line of sight now (`PhysicalArenas.sight`); None: nothing blocks."""
+        return self.arenas.sight(envs)
+
+    def step(self, moves: np.ndarray) -> Measured:
+        """One control step of force-limited velocity control towards `moves` (B, N, 2)."""
+        pos, closest, touched = self.arenas.step(moves)
+        return Measured(
+            pos,
+            touched,
+            closest <= self.capture_radius,
+            self.arenas.velocity(),
+            self.arenas.sight(),
+        )
+
+    def sync(self, state: State) -> None:
+        """The bodies are the state; those out of play hold still, out of contacts."""
+        in_play = np.concatenate([state.pursuer_in_play, state.evader_in_play], 1)
+        self.arenas.freeze(~in_play)
+
+    def snapshot(self) -> dict:
+        """MuJoCo's integration state, the frozen agents, the obstacles (`get_state`)."""
+        return self.arenas.get_state()
+
+    def restore(self, saved: dict | None, state: State) -> None:
+        """Continue from a `snapshot` of arenas of the same shape."""
+        if saved is None:
+            raise ValueError("snapshot holds no physics state: it is not of a physical env")
+        self.arenas.set_state(saved)
+
+    def mj_models(self) -> list[tuple[mujoco.MjModel, mujoco.MjData]]:
+        """The MuJoCo model and data the envs live in."""
+        return [(self.arenas.model, self.arenas.data)]
