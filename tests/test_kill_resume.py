@@ -294,3 +294,117 @@ def test_a_killed_sweep_resumes_to_the_rows_of_an_uninterrupted_one(tmp_path):
     for g in grids:
         g.pop("provenance")
     assert grids[0] == grids[1]
+
+
+# -- SIGINT (Ctrl-C) and SIGTERM --------------------------------------------------------
+def run_until_signalled(args: list, ready, log: Path, signum: int, group: bool) -> int:
+    """Start the command, send `signum` once `ready()` (to its whole process group, as a
+    terminal's Ctrl-C does, or to the command's process alone, as a scheduler may), and
+    return its exit status."""
+    with log.open("w") as err:
+        proc = subprocess.Popen(
+            command(*args),
+            stdout=subprocess.DEVNULL,
+            stderr=err,
+            env=environment(),
+            start_new_session=True,
+        )
+    deadline = time.monotonic() + DEADLINE_S
+    try:
+        while not ready():
+            if proc.poll() is not None:
+                pytest.fail(f"it ended before the signal:\n{log.read_text()[-2000:]}")
+            if time.monotonic() > deadline:
+                pytest.fail("the signal point was not reached in time")
+            time.sleep(0.01)
+        (os.killpg if group else os.kill)(proc.pid, signum)
+        return proc.wait(timeout=DEADLINE_S)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+
+
+def assert_one_line(log: Path, signum: int, saved: Path) -> None:
+    lines = log.read_text().strip().splitlines()
+    name = signal.Signals(signum).name
+    assert len(lines) == 1, lines[-40:]
+    assert lines[0].startswith(f"interrupted by {name}: checkpoint written to {saved}; "), lines
+    assert "resume with: crs-mujoco " in lines[0], lines
+
+
+@pytest.mark.parametrize(
+    ("signum", "group", "name"),
+    [(signal.SIGINT, True, "run-c"), (signal.SIGTERM, False, "run-d")],
+)
+def test_a_training_stopped_by_a_signal_checkpoints_and_resumes_exactly(
+    signum, group, name, trainings
+):
+    """Ctrl-C (SIGINT to the process group: the episode-log writer gets it too) and a
+    scheduler's SIGTERM: the training ends the lockstep in flight, writes its checkpoint,
+    says so in one line and exits 130 / 143; the same command then finishes with the
+    files of an uninterrupted run."""
+    whole = trainings[0]
+    out = whole.parent / name
+    seen: dict[str, int] = {}
+
+    def checkpointed_and_went_on() -> bool:
+        if not (out / "checkpoint.pt").is_file():
+            return False
+        logged = len(list((out / "logs").rglob("*.mcap")))
+        seen.setdefault("at_checkpoint", logged)
+        return logged >= seen["at_checkpoint"] + 2
+
+    log = whole.parent / f"{name}.err"
+    status = run_until_signalled(
+        [*TRAIN, "--out", out], checkpointed_and_went_on, log, signum, group
+    )
+    assert status == 128 + signum, log.read_text()[-2000:]
+    assert_one_line(log, signum, out / "checkpoint.pt")
+    assert not (out / "summary.json").exists(), "signalled too late: it had finished"
+    assert "resuming from" in run_to_end([*TRAIN, "--out", out], whole.parent / f"{name}.rerun")
+    for file in ("episodes.csv", "summary.json"):
+        assert (out / file).read_text() == (whole / file).read_text(), file
+    assert mcap_files(out) == mcap_files(whole)
+    index = [json.loads((run / "logs" / "index.json").read_text()) for run in (whole, out)]
+    assert index[1] == index[0]
+    for log_name in mcap_files(whole):
+        assert decoded(out / "logs" / log_name, out) == decoded(whole / "logs" / log_name, whole)
+        assert mcap_records(out / "logs" / log_name, out) == mcap_records(
+            whole / "logs" / log_name, whole
+        ), log_name
+
+
+def test_a_sweep_stopped_by_ctrl_c_checkpoints_its_chunk_and_resumes_exactly(tmp_path):
+    """Ctrl-C in the second chunk of a sweep: the chunk's checkpoint is written at the
+    lockstep in flight (not 10 minutes earlier), and the rerun writes the rows of an
+    uninterrupted sweep."""
+    from crs_mujoco.experiments.sweep import result_part
+
+    grid = tmp_path / "grid.toml"
+    grid.write_text(GRID)
+    sweep = ["sweep", grid, "--setting", "walled", "--quiet"]  # checkpoints every 10 minutes
+    whole, stopped = tmp_path / "whole", tmp_path / "stopped"
+    run_to_end([*sweep, "--out", whole], tmp_path / "whole.err")
+
+    def in_second_chunk() -> bool:
+        rows = list((stopped / "rows").glob("*.json")) if (stopped / "rows").is_dir() else []
+        if len(rows) < 2:
+            return False
+        seen = in_second_chunk.__dict__.setdefault("at", time.monotonic())
+        return time.monotonic() > seen + 1.0  # a second into the second chunk
+
+    log = tmp_path / "stopped.err"
+    status = run_until_signalled(
+        [*sweep, "--out", stopped], in_second_chunk, log, signal.SIGINT, True
+    )
+    assert status == 130, log.read_text()[-2000:]
+    saved = list((stopped / "checkpoints").glob("*.pt"))
+    assert len(saved) == 1, "no chunk checkpoint: stopped too late?"
+    assert_one_line(log, signal.SIGINT, saved[0])
+    assert len(rows_of(stopped)) < 4
+    run_to_end([*sweep, "--out", stopped], tmp_path / "rerun.err")
+    got, expected = rows_of(stopped), rows_of(whole)
+    assert sorted(got) == sorted(expected)
+    for name in expected:
+        assert result_part(got[name]) == result_part(expected[name]), name

@@ -21,7 +21,7 @@ import torch
 from tiny import tiny_preset
 
 from crs_mujoco.cli import main
-from crs_mujoco.experiments import checkpoints, runs
+from crs_mujoco.experiments import checkpoints, lock, runs
 from crs_mujoco.experiments import presets as preset_files
 from crs_mujoco.files import provenance, write_json
 from crs_mujoco.game.metrics import summarize
@@ -90,7 +90,9 @@ def trained(presets, tmp_path_factory) -> Path:
 def test_train_writes_a_self_describing_run_folder(trained, presets):
     names = {p.name for p in trained.iterdir()}
     assert {"config.json", "checkpoint.pt", "policy.pt", "episodes.csv", "summary.json"} <= names
-    assert not any(n.startswith(".") for n in names), "a temporary file was left behind"
+    # the folder's lock files (`experiments.lock`) stay, free; no temporary may
+    left = {n for n in names if n.startswith(".")} - {lock.LOCK_NAME, lock.GATE_NAME}
+    assert not left, f"a temporary file was left behind: {left}"
 
     run = run_of(write_preset(presets))
     config = json.loads((trained / "config.json").read_text())

@@ -13,6 +13,7 @@
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 from pathlib import Path
 
@@ -41,19 +42,32 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> Path | int | None:
     """Run one command. A failure the command foresees is a one-line `SystemExit("error:
     ...")`; any other failure to read or write a file (an OSError) becomes one too,
-    `error: PATH: reason`, instead of a traceback."""
+    `error: PATH: reason`, instead of a traceback. SIGINT (Ctrl-C) and SIGTERM end the
+    command with one line saying what was saved and how to resume, and the exit status
+    130 / 143 (`experiments.interrupts`): a training or sweep first ends the lockstep in
+    flight and writes its checkpoint."""
+    from crs_mujoco.experiments import interrupts
+
+    argv = sys.argv[1:] if argv is None else list(argv)
     args = build_parser().parse_args(argv)
-    if args.command == "rollout":
-        if args.episodes < 1:
-            raise SystemExit(f"error: --episodes={args.episodes} must be >= 1")
-        if args.num_envs < 1:
-            raise SystemExit(f"error: --num-envs={args.num_envs} must be >= 1")
-        if args.seed < 0:
-            raise SystemExit(f"error: --seed={args.seed} is invalid: expected an integer >= 0")
     try:
-        return args.func(args)
+        with interrupts.handled():
+            return args.func(args)
     except OSError as err:
         raise SystemExit(f"error: {os_error(err)}") from None
+    except interrupts.Interrupted as stop:
+        print(interrupted_line(stop.name, stop.saved, argv), file=sys.stderr)
+        raise SystemExit(stop.status) from None
+
+
+def interrupted_line(signal_name: str, saved: str | None, argv: list[str]) -> str:
+    """What an interrupted command says: what it saved and how to go on."""
+    import shlex
+
+    again = shlex.join(["crs-mujoco", *map(str, argv)])
+    if saved is None:
+        return f"interrupted by {signal_name}: nothing to resume; run it again: {again}"
+    return f"interrupted by {signal_name}: checkpoint written to {saved}; resume with: {again}"
 
 
 def os_error(err: OSError) -> str:
@@ -67,6 +81,11 @@ def os_error(err: OSError) -> str:
 
 
 def console_main() -> int:
-    """Entry point of the `crs-mujoco` console script (exit status 0 on success)."""
-    result = main(sys.argv[1:])
+    """Entry point of the `crs-mujoco` console script (exit status 0 on success; 130 for
+    a Ctrl-C that came before a command could handle it, with one line, no traceback)."""
+    try:
+        result = main(sys.argv[1:])
+    except KeyboardInterrupt:
+        print(interrupted_line("SIGINT", None, sys.argv[1:]), file=sys.stderr)
+        return 128 + signal.SIGINT
     return result if isinstance(result, int) and not isinstance(result, bool) else 0

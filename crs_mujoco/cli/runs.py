@@ -13,16 +13,7 @@ import argparse
 from pathlib import Path
 
 from crs_mujoco.experiments import presets
-from crs_mujoco.files import (
-    format_summary,
-    provenance,
-    read_json,
-    refuse_foreign_folder,
-    refuse_other_results,
-    writable_folder,
-    write_csv,
-    write_json,
-)
+from crs_mujoco.files import format_summary, provenance, read_json, writable_folder
 from crs_mujoco.game.config import EnvConfig
 
 
@@ -33,37 +24,36 @@ def _dynamics(config) -> str:
     return f", dynamics=physical, obstacles={config.obstacles}"
 
 
+def out_folder(value: str | None, option: str = "--out") -> Path | None:
+    """The folder an `--out` option names (None when not given), checked before any work:
+    an empty value (which would write into the current folder) and a path that cannot be
+    written are a ValueError naming the option."""
+    if value is None:
+        return None
+    if not value.strip():
+        raise ValueError(f"{option} {value!r} is empty: expected a folder path")
+    return writable_folder(Path(value), option)
+
+
 def cmd_rollout(args: argparse.Namespace) -> Path | None:
-    from crs_mujoco.experiments.rollout import envs_used, fixed_policy, play
+    from crs_mujoco.experiments.rollout import rollout
 
     try:
-        if args.out is not None:
-            writable_folder(args.out)
-            refuse_foreign_folder(Path(args.out), "rollout")
+        out = out_folder(args.out)
         fields = {}
         for item in args.set:
             _, name, value = presets.parse_override(item, sections=("env",))
             fields[name] = value
         config = EnvConfig.from_dict(fields)
-        pursuer = fixed_policy(args.pursuer_policy, "pursuer")
-        evader = fixed_policy(args.evader_policy, "evader")
-        identity = {
-            "config": config.to_dict(),
-            "seed": args.seed,
-            "pursuer_policy": args.pursuer_policy,
-            "evader_policy": args.evader_policy,
-            "episodes": args.episodes,
-            "num_envs": envs_used(args.num_envs, args.episodes),
-        }
-        if args.out is not None:
-            refuse_other_results(Path(args.out), "rollout", identity)
-        records, summary = play(
+        records, summary = rollout(
             config,
-            pursuer,
-            evader,
+            args.pursuer_policy,
+            args.evader_policy,
             args.episodes,
             args.num_envs,
             args.seed,
+            out,
+            provenance(),
             progress=not args.quiet,
         )
     except (TypeError, ValueError, RuntimeError) as err:
@@ -74,12 +64,8 @@ def cmd_rollout(args: argparse.Namespace) -> Path | None:
         f"masks={config.pursuer_mask}/{config.evader_mask}{_dynamics(config)}, seed={args.seed}"
     )
     print(format_summary(summary))
-    if args.out is None:
+    if out is None:
         return None
-    out = Path(args.out)
-    write_json(out / "config.json", {**identity, **provenance()})
-    write_csv(out / "episodes.csv", records)
-    write_json(out / "summary.json", summary)
     print(f"wrote {out}/config.json, episodes.csv, summary.json")
     return out
 
@@ -115,8 +101,7 @@ def cmd_train(args: argparse.Namespace) -> Path:
     from crs_mujoco.experiments.runs import train
 
     try:
-        writable_folder(args.out)
-        refuse_foreign_folder(Path(args.out), "train")
+        out = out_folder(args.out)
         run = presets.build_run(_run_sections(args))
         log = _log_selection(args)
         log.check_runs(len(run.seeds))
@@ -133,7 +118,7 @@ def cmd_train(args: argparse.Namespace) -> Path:
     try:
         summary = train(
             run,
-            Path(args.out),
+            out,
             provenance(),
             not args.quiet,
             log,
@@ -143,11 +128,11 @@ def cmd_train(args: argparse.Namespace) -> Path:
     except (ValueError, RuntimeError) as err:
         raise SystemExit(f"error: {err}") from None
     print(format_summary(summary))
-    print(f"wrote {args.out}/: config.json, checkpoint.pt, policy.pt, episodes.csv, summary.json")
-    _print_logs(Path(args.out) / "logs")
+    print(f"wrote {out}/: config.json, checkpoint.pt, policy.pt, episodes.csv, summary.json")
+    _print_logs(out / "logs")
     if args.tensorboard:
-        print(f"TensorBoard: tensorboard --logdir {Path(args.out) / 'tensorboard'}")
-    return Path(args.out)
+        print(f"TensorBoard: tensorboard --logdir {out / 'tensorboard'}")
+    return out
 
 
 def _device(run, option: str | None):
@@ -172,14 +157,13 @@ def cmd_eval(args: argparse.Namespace) -> Path:
     from crs_mujoco.experiments.runs import evaluate
 
     try:
-        if args.out is not None:
-            writable_folder(args.out)
+        out = out_folder(args.out)
         summary, out = evaluate(
             Path(args.run),
             args.episodes,
             args.pursuer_policy,
             args.evader_policy,
-            None if args.out is None else Path(args.out),
+            out,
             provenance(),
             progress=not args.quiet,
             log=_log_selection(args),

@@ -6,7 +6,6 @@ import argparse
 from pathlib import Path
 
 from crs_mujoco.experiments.grid import ALL_PRESETS, MAX_RUNS
-from crs_mujoco.files import refuse_foreign_folder, writable_folder
 
 
 def format_sweep_summary(summary: dict) -> str:
@@ -114,11 +113,11 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def cmd_sweep(args: argparse.Namespace) -> Path:
+    from crs_mujoco.cli.runs import out_folder
     from crs_mujoco.experiments.sweep import run_sweep  # imports torch: only for a sweep
 
     try:
-        writable_folder(args.out)
-        refuse_foreign_folder(Path(args.out), "sweep")
+        out = out_folder(args.out)
         index, _, count = args.shard.partition("/")
         try:
             shard = (int(index), int(count))
@@ -126,7 +125,7 @@ def cmd_sweep(args: argparse.Namespace) -> Path:
             raise ValueError(f"--shard {args.shard!r} is invalid: expected I/N, e.g. 0/2") from None
         summary = run_sweep(
             args.presets,
-            Path(args.out),
+            out,
             seeds=args.seeds,
             setting=args.setting,
             quick=args.quick,
@@ -145,4 +144,4 @@ def cmd_sweep(args: argparse.Namespace) -> Path:
     except (TypeError, ValueError) as err:
         raise SystemExit(f"error: {err}") from None
     print(format_sweep_summary(summary))
-    return Path(args.out)
+    return out

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
 from tqdm.auto import tqdm
@@ -88,3 +89,61 @@ def play(
         [x["success"] for x in kept], [x["steps"] for x in kept], [x["evader_exit"] for x in kept]
     )
     return kept, summary
+
+
+def rollout(
+    config: EnvConfig,
+    pursuer_policy: str,
+    evader_policy: str,
+    episodes: int,
+    num_envs: int,
+    seed: int,
+    out: Path | None,
+    provenance: dict,
+    progress: bool = True,
+) -> tuple[list[dict], dict]:
+    """`crs-mujoco rollout`: `play` the named fixed policies ('rule' or 'random') of each
+    side and, with `out`, write `config.json`, `episodes.csv` and `summary.json` there,
+    holding the folder (`lock.hold`) from the first look at it to the last file.
+
+    Bad options are a ValueError naming the option before anything is played or written;
+    so is a folder another command made, or one holding other results."""
+    from crs_mujoco.experiments.lock import hold
+    from crs_mujoco.files import (
+        refuse_foreign_folder,
+        refuse_other_results,
+        remove_stale_temporaries,
+        write_csv,
+        write_json,
+    )
+
+    if episodes < 1:
+        raise ValueError(f"--episodes={episodes} must be >= 1")
+    if num_envs < 1:
+        raise ValueError(f"--num-envs={num_envs} must be >= 1")
+    if seed < 0:
+        raise ValueError(f"--seed={seed} is invalid: expected an integer >= 0")
+    policies = fixed_policy(pursuer_policy, "pursuer"), fixed_policy(evader_policy, "evader")
+    if out is None:
+        return play(config, *policies, episodes, num_envs, seed, progress=progress)
+    out = Path(out)
+    identity = {
+        "config": config.to_dict(),
+        "seed": seed,
+        "pursuer_policy": pursuer_policy,
+        "evader_policy": evader_policy,
+        "episodes": episodes,
+        "num_envs": envs_used(num_envs, episodes),
+    }
+
+    def check() -> None:
+        refuse_foreign_folder(out, "rollout")
+        refuse_other_results(out, "rollout", identity)
+
+    with hold(out, "rollout", check=check):
+        remove_stale_temporaries(out)
+        records, summary = play(config, *policies, episodes, num_envs, seed, progress=progress)
+        write_json(out / "config.json", {**identity, **provenance})
+        write_csv(out / "episodes.csv", records)
+        write_json(out / "summary.json", summary)
+    return records, summary

@@ -10,6 +10,7 @@ half-written file; a rerun into the same folder resumes from `checkpoint.pt`.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 from collections.abc import Callable
 from pathlib import Path
@@ -17,12 +18,14 @@ from typing import Any
 
 from tqdm.auto import tqdm
 
-from crs_mujoco.experiments import checkpoints
+from crs_mujoco.experiments import checkpoints, interrupts
+from crs_mujoco.experiments.lock import hold
 from crs_mujoco.experiments.progress import EpisodeCsv, TensorBoardLog
 from crs_mujoco.files import (
     read_json,
     refuse_foreign_folder,
     refuse_other_results,
+    remove_stale_temporaries,
     write_csv,
     write_json,
 )
@@ -72,7 +75,9 @@ def _drive(
     sinks: tuple = (),
 ) -> None:
     """Advance `trainer` to its end, saving `out/checkpoint.pt` every `every` training
-    episodes; `on_checkpoint(state)` may add to each checkpoint's state before it is saved.
+    episodes, and after the lockstep in flight when a signal came inside
+    `interrupts.deferred()` (then raising `interrupts.Interrupted`);
+    `on_checkpoint(state)` may add to each checkpoint's state before it is saved.
     `sinks` (`progress.EpisodeCsv`, `progress.TensorBoardLog`) get the records as they
     finish (and a TensorBoard log the trainer's loss samples)."""
     run = trainer.run
@@ -85,6 +90,13 @@ def _drive(
         desc="train+test",
     )
     last_ckpt = min(trainer.done_count) // every if trainer.phase == "train" else None
+
+    def save() -> None:
+        state = trainer.state_dict()
+        if on_checkpoint is not None:
+            on_checkpoint(state)
+        checkpoints.save(out / "checkpoint.pt", state)
+
     seen = len(trainer.records)
     losses_seen = len(trainer.losses)
     while trainer.advance():
@@ -104,13 +116,14 @@ def _drive(
                 if hasattr(sink, "add_losses"):
                     sink.add_losses(trainer.losses[losses_seen:])
             losses_seen = len(trainer.losses)
+        if out is not None and interrupts.pending() is not None:
+            save()  # a signal came: the lockstep in flight is done, so stop here
+            bar.close()
+            interrupts.stop(str(out / "checkpoint.pt"))
         if out is not None and trainer.phase == "train":
             mark = int(min(trainer.done_count)) // every
             if last_ckpt is not None and mark > last_ckpt:
-                state = trainer.state_dict()
-                if on_checkpoint is not None:
-                    on_checkpoint(state)
-                checkpoints.save(out / "checkpoint.pt", state)
+                save()
                 last_ckpt = mark
     bar.close()
 
@@ -136,15 +149,25 @@ def train(
     `record.mcap.logger.EpisodeLogger`); each checkpoint holds the logger's open traces
     (key "log"), so that a resumed training logs every episode an uninterrupted one logs.
     `episodes.csv` grows as episodes finish; `tensorboard` also logs them (and the
-    losses) under `out/tensorboard/` (`progress.TensorBoardLog`).
+    losses) under `out/tensorboard/` (`progress.TensorBoardLog`). The folder is held
+    (`lock.hold`) from the first look at it to the end. Inside `interrupts.handled()`
+    (the command line), SIGINT or SIGTERM ends the lockstep in flight, writes the
+    checkpoint and raises `interrupts.Interrupted`.
     """
     from crs_mujoco.sim.physics import check_buildable
 
     out = Path(out)
-    meta = {"run": run.to_dict(), **provenance}
     if log is not None:
         log.check_runs(len(run.seeds))
-    ckpt = out / "checkpoint.pt"
+    check_buildable(run.game)
+    with hold(out, "train", check=lambda: _check_train_folder(out, run)):
+        remove_stale_temporaries(out)
+        return _train(run, out, provenance, progress, log, log_layout, tensorboard)
+
+
+def _check_train_folder(out: Path, run: RunConfig) -> None:
+    """Refuse a folder another command made, or one holding another configuration."""
+    refuse_foreign_folder(out, "train")
     if (out / "config.json").is_file():
         try:
             saved = read_run_config(out)
@@ -156,7 +179,19 @@ def train(
                 f"({config_differences(saved, run)}); choose another --out "
                 "or repeat that run's options to resume it"
             )
-    check_buildable(run.game)
+
+
+def _train(
+    run: RunConfig,
+    out: Path,
+    provenance: dict,
+    progress: bool,
+    log: LogSelection | None,
+    log_layout: str,
+    tensorboard: bool,
+) -> dict:
+    meta = {"run": run.to_dict(), **provenance}
+    ckpt = out / "checkpoint.pt"
     trainer = Trainer(run)
     state = checkpoints.load(ckpt, trainer.device) if ckpt.is_file() else None
     if state is not None:
@@ -180,29 +215,39 @@ def train(
     if board is not None:
         sinks.append(board)
     try:
-        _drive(
-            trainer,
-            out,
-            progress,
-            run.checkpoint_every,
-            None if logger is None else lambda state: state.update(log=logger.state_dict()),
-            tuple(sinks),
-        )
+        # a signal waits for the lockstep in flight, and for the logs to be closed
+        with interrupts.deferred():
+            try:
+                _drive(
+                    trainer,
+                    out,
+                    progress,
+                    run.checkpoint_every,
+                    None if logger is None else lambda state: state.update(log=logger.state_dict()),
+                    tuple(sinks),
+                )
+            finally:
+                if logger is not None:
+                    logger.close()
+                for sink in sinks:
+                    sink.close()
+        # cross-play games once (a rerun of a finished run finds them in its checkpoint)
+        games = (state or {}).get("crossplay")
+        if games is None and run.test_episodes:
+            games = crossplay(trainer)
     except FloatingPointError as err:
         raise RuntimeError(
             f"training stopped: {err}. The last good checkpoint is kept in {ckpt}"
             if ckpt.is_file()
             else f"training stopped: {err} (before the first checkpoint)"
         ) from None
-    finally:
-        if logger is not None:
-            logger.close()
-        for sink in sinks:
-            sink.close()
-    # cross-play games once (a rerun of a finished run finds them in its checkpoint)
-    games = (state or {}).get("crossplay")
-    if games is None and run.test_episodes:
-        games = crossplay(trainer)
+    except interrupts.Interrupted as stop:
+        # between two locksteps, or after the last (cross-play changes no trainer state),
+        # the trainer's state is whole: save it (a rerun plays the cross-play games)
+        if stop.saved is None and (stop.at_rest or trainer.finished()):
+            checkpoints.save(ckpt, trainer.state_dict())
+            stop.saved = str(ckpt)
+        raise
     final = trainer.state_dict()
     if games is not None:
         final["crossplay"] = games
@@ -292,9 +337,32 @@ def evaluate(
             raise ValueError(f"{policy_path}: its {side} {err}") from None
     out = Path(out) if out is not None else run_dir / f"eval-{p}-vs-{e}"
     identity = {"run": run.to_dict(), "source": str(run_dir)}
-    if save:
+
+    def check() -> None:
         refuse_foreign_folder(out, "eval")
         refuse_other_results(out, "eval", identity)
+
+    with hold(out, "eval", check=check) if save else contextlib.nullcontext():
+        if save:
+            remove_stale_temporaries(out)
+        return _evaluate(
+            trainer, run_dir, out, identity, provenance, progress, recorder, log, log_layout, save
+        )
+
+
+def _evaluate(
+    trainer: Trainer,
+    run_dir: Path,
+    out: Path,
+    identity: dict,
+    provenance: dict,
+    progress: bool,
+    recorder,
+    log: LogSelection | None,
+    log_layout: str,
+    save: bool,
+) -> tuple[dict, Path]:
+    run = trainer.run
     logger = _logger(
         out / "logs", log, log_layout, {"run_dir": str(run_dir), "run": run.to_dict()}, provenance
     )

@@ -1,20 +1,24 @@
 """Running a sweep: every chunk of a grid trained and tested, one result row per run.
 
-A run's row is written (atomically, `DIR/rows/<cell>-s<seed>.json`)
-as soon as its test episodes are done. `DIR/grid.json` describes the grid; a sweep
-into a folder holding another grid is refused. A rerun skips every run whose row exists
-and never rewrites a row. A chunk's Trainer is checkpointed every `checkpoint_minutes`
-(`DIR/checkpoints/`), so a killed sweep resumes a chunk where its checkpoint left it;
-runs of a chunk without a checkpoint are trained again from the start.
+A run's row (`rows`: atomically written, `DIR/rows/<cell>-s<seed>.json`) is written as
+soon as its test episodes are done. `DIR/grid.json` describes the grid; a sweep into a
+folder holding another grid is refused, and the folder is held (`lock.hold`) for the
+whole sweep, shared only with the sweeps of the same grid (its shards). A rerun skips
+every run whose row exists and never rewrites a row. A chunk's Trainer is checkpointed
+every `checkpoint_minutes` (`DIR/checkpoints/`), and when SIGINT or SIGTERM stops the
+sweep (`interrupts`), so a stopped or killed sweep resumes a chunk where its checkpoint
+left it; runs of a chunk without a checkpoint are trained again from the start.
 
 Backends: `local` trains the chunks one after another in this process; `ray` sends each
 chunk to a Ray task (an existing cluster at `ray_address`, or a local Ray instance whose
-servers listen on 127.0.0.1 only) and writes the rows as tasks finish. A run's result does not depend on the other runs of
-its chunk (docs/batching.md), so both backends give the same rows.
+servers listen on 127.0.0.1 only) and writes the rows as tasks finish. A run's result
+does not depend on the other runs of its chunk (docs/batching.md), so both backends give
+the same rows.
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
 import os
@@ -24,7 +28,7 @@ import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from crs_mujoco.experiments import checkpoints
+from crs_mujoco.experiments import checkpoints, interrupts
 from crs_mujoco.experiments.grid import (
     MAX_RUNS,
     Cell,
@@ -33,129 +37,27 @@ from crs_mujoco.experiments.grid import (
     expand,
     parse_settings,
 )
-from crs_mujoco.files import provenance, read_json, read_rows, write_json
+from crs_mujoco.experiments.lock import hold, run_key
+from crs_mujoco.experiments.rows import (  # noqa: F401 (the rows' API, also reached from here)
+    RESULT_KEYS,
+    ROW_FORMAT,
+    ROW_KEYS,
+    adopt_rows,
+    check_row,
+    done_runs,
+    make_row,
+    result_part,
+    row_name,
+)
+from crs_mujoco.files import (
+    provenance,
+    read_json,
+    refuse_foreign_folder,
+    remove_stale_temporaries,
+    write_json,
+)
 
 BACKENDS = ("local", "ray")
-ROW_FORMAT = 1
-
-
-# -- result rows ----------------------------------------------------------------------
-def row_name(cid: str, seed: int) -> str:
-    return f"{cid}-s{seed}.json"
-
-
-def _curve(values: list[float]) -> list[float]:
-    return [round(float(v), 3) for v in values]
-
-
-def make_row(
-    cell: Cell,
-    seed: int,
-    records: list[dict],
-    chunk: Chunk,
-    wall_s: float,
-    crossplay: dict[str, dict] | None = None,
-) -> dict:
-    """The result of one finished run: its cell, test metrics, cross-play results
-    (`learn.crossplay`) and training curves."""
-    import numpy as np
-
-    from crs_mujoco.game.metrics import summarize
-
-    train = sorted((r for r in records if r["phase"] == "train"), key=lambda r: r["episode"])
-    test = sorted((r for r in records if r["phase"] == "test"), key=lambda r: r["episode"])
-    steps = np.array([r["steps"] for r in test], dtype=np.float64)
-    summary = summarize(
-        [r["success"] for r in test], steps.tolist(), [r["evader_exit"] for r in test]
-    )
-    summary["successes"] = int(sum(r["success"] for r in test))
-    summary["exits"] = int(sum(r["evader_exit"] for r in test))
-    summary["steps_sd"] = float(steps.std(ddof=1)) if len(steps) > 1 else 0.0
-    summary["mean_length"] = float(np.mean([r["length"] for r in test])) if test else None
-    run = dataclasses.replace(cell.run, seeds=(seed,))
-    return {
-        "format": ROW_FORMAT,
-        "cell_id": cell.cell_id,
-        "seed": seed,
-        "setting": cell.setting,
-        "experiments": cell.experiments,
-        "axes": cell.axes,
-        "run": run.to_dict(),
-        "test": summary,
-        "crossplay": crossplay or {},
-        "train": {
-            "episodes": len(train),
-            "success_rate": float(np.mean([r["success"] for r in train])) if train else None,
-            "pursuer_reward": _curve([r["pursuer_mean_reward"] for r in train]),
-            "evader_reward": _curve([r["evader_mean_reward"] for r in train]),
-            "length": [int(r["length"]) for r in train],
-        },
-        "env_steps": {
-            "train": int(sum(r["length"] for r in train)),
-            "test": int(sum(r["length"] for r in test)),
-        },
-        "chunk": {"id": chunk.chunk_id, "runs": len(chunk.members), "wall_s": round(wall_s, 2)},
-    }
-
-
-RESULT_KEYS = (
-    "cell_id",
-    "seed",
-    "setting",
-    "experiments",
-    "axes",
-    "run",
-    "test",
-    "crossplay",
-    "train",
-)
-"""Row fields that are results (the rest says where and how fast it ran)."""
-
-
-def result_part(row: dict) -> dict:
-    """The result fields of a row (`crossplay` is empty in rows of earlier versions)."""
-    return {k: row.get(k, {} if k == "crossplay" else None) for k in RESULT_KEYS}
-
-
-ROW_KEYS = ("format", "cell_id", "seed", "test")
-"""Fields every row has (a row without them is damaged)."""
-
-
-def check_row(path: Path) -> dict:
-    """The row in `path`; a ValueError naming the path when it is not a whole row of its
-    file name's run (an empty or truncated file, or something else)."""
-    row = read_json(path)
-    if not isinstance(row, dict):
-        raise ValueError(f"{path} holds {type(row).__name__}, not a result row")
-    missing = [k for k in ROW_KEYS if k not in row]
-    if missing:
-        raise ValueError(f"{path} has no {', '.join(missing)}: not a result row")
-    if row_name(row["cell_id"], row["seed"]) != path.name:
-        raise ValueError(
-            f"{path} holds the row of {row_name(row['cell_id'], row['seed'])}, not of its name"
-        )
-    return row
-
-
-def done_runs(rows_dir: Path) -> set[tuple[str, int]]:
-    """(cell id, seed) of every whole row in `rows_dir`. A damaged row is reported,
-    set aside as `NAME.damaged` and left out, so its run is trained again."""
-    done = set()
-    for path in sorted(rows_dir.glob("*.json")) if rows_dir.is_dir() else []:
-        try:
-            row = check_row(path)
-        except ValueError as err:
-            reason = str(err).removeprefix(str(path)).lstrip(": ")
-            damaged = path.with_name(path.name + ".damaged")
-            print(
-                f"warning: {path} is damaged ({reason}): training its run again "
-                f"(the file is kept as {damaged.name})",
-                file=sys.stderr,
-            )
-            os.replace(path, damaged)
-            continue
-        done.add((row["cell_id"], int(row["seed"])))
-    return done
 
 
 # -- training one chunk ---------------------------------------------------------------
@@ -203,15 +105,34 @@ def train_chunk(
     written = {(cells[c].cell_id, s) for c, s in trainer.members} & done
     seen = len(trainer.records)
     last_save = time.perf_counter()
-    while trainer.advance():
-        if len(trainer.records) != seen:
-            if on_episodes is not None:
-                on_episodes(len(trainer.records) - seen)
-            seen = len(trainer.records)
-        if checkpoint is not None and time.perf_counter() - last_save > 60 * checkpoint_minutes:
-            checkpoints.save(checkpoint, {"members": keys, "state": trainer.state_dict()})
-            last_save = time.perf_counter()
-    games = crossplay_records(trainer)
+
+    def save() -> None:
+        checkpoints.save(checkpoint, {"members": keys, "state": trainer.state_dict()})
+
+    try:
+        # with a checkpoint, a signal waits for the lockstep in flight (interrupts.deferred)
+        with interrupts.deferred() if checkpoint is not None else contextlib.nullcontext():
+            while trainer.advance():
+                if len(trainer.records) != seen:
+                    if on_episodes is not None:
+                        on_episodes(len(trainer.records) - seen)
+                    seen = len(trainer.records)
+                if checkpoint is None:
+                    continue
+                if interrupts.pending() is not None:
+                    save()
+                    interrupts.stop(str(checkpoint))
+                if time.perf_counter() - last_save > 60 * checkpoint_minutes:
+                    save()
+                    last_save = time.perf_counter()
+        games = crossplay_records(trainer)
+    except interrupts.Interrupted as stop:
+        # between two locksteps, or after the last (cross-play changes no trainer state),
+        # the trainer's state is whole: save it (a rerun plays the cross-play games)
+        if checkpoint is not None and stop.saved is None and (stop.at_rest or trainer.finished()):
+            save()
+            stop.saved = str(checkpoint)
+        raise
     rest = [
         k
         for k in range(trainer.K)
@@ -281,42 +202,6 @@ def grid_description(cells: Sequence[Cell], presets: Sequence[str], setting, qui
             c.cell_id: {"setting": c.setting, "axes": c.axes, "run": c.run.to_dict()} for c in cells
         },
     }
-
-
-def adopt_rows(
-    sources: Sequence[Path], cells: Sequence[Cell], seeds: Sequence[int], rows_dir: Path
-) -> int:
-    """Write into `rows_dir` the rows of `sources` (consolidated `rows.jsonl.gz` files, as
-    committed under analysis/results/, or other sweep folders) that are runs of this grid
-    and missing there, so that a sweep continues where those rows end, on any machine,
-    and a run another sweep made is not made again. A row keeps its results; its
-    experiments and axes become this grid's. Returns the rows written."""
-    by_id = {c.cell_id: c for c in cells}
-    wanted = set(seeds)
-    written = 0
-    rows_dir.mkdir(parents=True, exist_ok=True)
-    for source in sources:
-        source = Path(source)
-        if source.is_dir() and source.resolve() == rows_dir.parent.resolve():
-            continue  # this sweep's own folder
-        if source.is_dir() and not (source / "rows").is_dir():
-            raise ValueError(f"--rows-from {source}: a folder without rows/ (not a sweep folder)")
-        try:
-            rows = read_rows(source)
-        except ValueError as err:
-            raise ValueError(f"--rows-from: {err}") from None
-        for row in rows:
-            if not isinstance(row, dict) or not all(k in row for k in ROW_KEYS):
-                raise ValueError(f"--rows-from {source}: holds something that is not a result row")
-            cell = by_id.get(row["cell_id"])
-            if cell is None or row["seed"] not in wanted:
-                continue
-            path = rows_dir / row_name(row["cell_id"], row["seed"])
-            if path.exists():  # never rewrite a result row
-                continue
-            write_json(path, {**row, "experiments": list(cell.experiments), "axes": cell.axes})
-            written += 1
-    return written
 
 
 def take_chunk_lock(lock: Path) -> int | None:
@@ -460,8 +345,6 @@ def run_sweep(
     `shard=(i, n)` trains only the chunks whose index is i modulo n, so that n processes
     (or machines sharing the folder) can split one grid; each writes its own rows.
     """
-    from tqdm.auto import tqdm
-
     from crs_mujoco.sim.physics import check_buildable
 
     if not (isinstance(checkpoint_minutes, (int, float)) and math.isfinite(checkpoint_minutes)) or (
@@ -478,12 +361,52 @@ def run_sweep(
     cells = expand(presets, setting, quick, overrides, train_episodes, test_episodes)
     seed_list = list(range(seeds))
     grid = {**grid_description(cells, presets, setting, quick), "seeds": seed_list}
-    grid = check_grid(out, grid)
     index, count = shard
     if not (count >= 1 and 0 <= index < count):
         raise ValueError(f"--shard {index}/{count} is invalid: expected I/N with 0 <= I < N")
     for game in dict.fromkeys(c.run.game for c in cells):
         check_buildable(game)
+
+    def check() -> None:
+        refuse_foreign_folder(out, "sweep")
+        check_grid(out, grid)
+
+    # the sweeps of this grid (its shards) share the folder; any other command is refused
+    with hold(out, "sweep", run_key(sorted(grid["cells"])), check=check):
+        remove_stale_temporaries(out)
+        return _sweep(
+            cells,
+            check_grid(out, grid),
+            out,
+            seed_list,
+            shard,
+            backend,
+            ray_address,
+            max_runs,
+            mix_teams,
+            rows_from,
+            checkpoint_minutes,
+            progress,
+        )
+
+
+def _sweep(
+    cells: list[Cell],
+    grid: dict,
+    out: Path,
+    seed_list: list[int],
+    shard: tuple[int, int],
+    backend: str,
+    ray_address: str | None,
+    max_runs: int,
+    mix_teams: bool,
+    rows_from: Sequence[Path],
+    checkpoint_minutes: float,
+    progress: bool,
+) -> dict:
+    from tqdm.auto import tqdm
+
+    index, count = shard
     rows_dir = out / "rows"
     if rows_from:
         adopt_rows(rows_from, cells, seed_list, rows_dir)
