@@ -1,26 +1,24 @@
-"""Fixed frames for the renderer's pixel-for-pixel check, and the tool that drew the references.
+"""Fixed frames for the renderer's pixel-for-pixel check, and the tool that draws the references.
 
-The references in `tests/data/render/` were drawn by the renderer as it was before the
-caption band and the agents camera (revision REFERENCE_REVISION), with its top-left
-caption switched off, at the full frame (480 x 480) and at the size of the view below the
-caption band (480 x (480 - CAPTION_BAND_PX)). tests/test_render.py checks that today's
-default camera draws the same pixels.
+`tests/data/render/` holds, for each case of CASES, the frame the renderer draws at
+480 x 480: `CASE-480x480.png` as the videos have it (caption band, legend band, agent
+labels, heading markers) and `CASE-480x480-plain.png` with none of those (the view
+alone). tests/test_render.py checks that today's renderer draws the same pixels, so a
+change to the drawing is a deliberate one: redraw the references with
 
-The frames are built by hand (no simulation), so the references depend only on the
-renderer and the MJCF. Redraw them (only when the MJCF or the GL stack changes) with
+    MUJOCO_GL=egl python tests/render_reference.py
 
-    MUJOCO_GL=egl python tests/render_reference.py [REVISION]
-
-which loads `crs_mujoco/record/video.py` of REVISION from git into a scratch module.
+look at the PNGs, and commit them with the change. The frames are built by hand (no
+simulation), so the references depend only on the renderer, the MJCF and the GL stack
+(`reference.json` records the revision they were drawn at, the GL renderer and MuJoCo's
+version; on another GL stack the test allows a rasteriser's small differences).
 """
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import subprocess
 import sys
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -29,12 +27,13 @@ from crs_mujoco.game.config import EnvConfig
 from crs_mujoco.game.sensor import DELAYED, FRESH, MISSING
 from crs_mujoco.record.trace import Frame
 
-REFERENCE_REVISION = "504a781"
-"""The last revision whose renderer drew the caption inside the view."""
 DATA = Path(__file__).resolve().parent / "data" / "render"
 SIZE = 480
-BAND = 28
-"""`caption.CAPTION_BAND_PX` at 480 x 480 (the test checks that they agree)."""
+STYLES = {
+    "": {},
+    "-plain": {"caption": False, "legend": False, "headings": False},
+}
+"""Reference name suffix -> the `TraceRenderer` options it is drawn with."""
 
 
 def _frame(t, pursuers, evaders, p_in, e_in, regime, perceived, captured) -> Frame:
@@ -94,25 +93,8 @@ def exit_3v2() -> tuple[EnvConfig, Frame, list[Frame]]:
 CASES = {"wall_2v2": wall_2v2, "exit_3v2": exit_3v2}
 
 
-def reference_path(case: str, height: int) -> Path:
-    return DATA / f"{case}-{SIZE}x{height}.png"
-
-
-def _old_renderer(revision: str):
-    """`crs_mujoco/record/video.py` of `revision`, loaded as a scratch module."""
-    source = subprocess.run(
-        ["git", "show", f"{revision}:crs_mujoco/record/video.py"],
-        check=True,
-        capture_output=True,
-        text=True,
-        cwd=Path(__file__).resolve().parent.parent,
-    ).stdout
-    path = Path(tempfile.mkdtemp()) / "video_reference.py"
-    path.write_text(source)
-    spec = importlib.util.spec_from_file_location("video_reference", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+def reference_path(case: str, style: str = "") -> Path:
+    return DATA / f"{case}-{SIZE}x{SIZE}{style}.png"
 
 
 def gl_renderer_string(renderer) -> str:
@@ -122,23 +104,39 @@ def gl_renderer_string(renderer) -> str:
     return GL.glGetString(GL.GL_RENDERER).decode()
 
 
-def main(revision: str = REFERENCE_REVISION) -> None:
+def draw(case: str, style: str) -> tuple[np.ndarray, str]:
+    """The frame of `case` in `style`, as today's renderer draws it, and the GL renderer."""
+    from crs_mujoco.record.video import TraceRenderer
+
+    cfg, frame, history = CASES[case]()
+    with TraceRenderer(cfg, SIZE, SIZE, **STYLES[style]) as r:
+        return r.render(frame, history), gl_renderer_string(r)
+
+
+def _revision() -> str:
+    root = Path(__file__).resolve().parent.parent
+    git = ["git", "-C", str(root)]
+    head = subprocess.run([*git, "rev-parse", "--short", "HEAD"], capture_output=True, text=True)
+    dirty = subprocess.run(
+        [*git, "status", "--porcelain", "crs_mujoco/record"], capture_output=True, text=True
+    )
+    return head.stdout.strip() + (" (crs_mujoco/record modified)" if dirty.stdout.strip() else "")
+
+
+def main() -> None:
     import imageio.v3 as iio
     import mujoco
 
-    old = _old_renderer(revision)
-    old.TraceRenderer._label = lambda self, text: None  # the caption moved out of the view
     DATA.mkdir(parents=True, exist_ok=True)
+    for old in DATA.glob("*.png"):
+        old.unlink()
     gl = None
-    for name, case in CASES.items():
-        cfg, frame, history = case()
-        for height in (SIZE, SIZE - BAND):
-            with old.TraceRenderer(cfg, SIZE, height) as r:
-                img = r.render(frame, history)
-                gl = gl or gl_renderer_string(r)
-            iio.imwrite(reference_path(name, height), img)
-            print(f"wrote {reference_path(name, height)}")
-    meta = {"revision": revision, "gl_renderer": gl, "mujoco": mujoco.__version__}
+    for case in CASES:
+        for style in STYLES:
+            img, gl = draw(case, style)
+            iio.imwrite(reference_path(case, style), img)
+            print(f"wrote {reference_path(case, style)}")
+    meta = {"revision": _revision(), "gl_renderer": gl, "mujoco": mujoco.__version__}
     (DATA / "reference.json").write_text(json.dumps(meta, indent=2) + "\n")
     print(meta)
 

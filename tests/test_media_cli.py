@@ -79,6 +79,12 @@ def test_render_writes_one_frame_per_step_plus_the_held_end_of_each_episode(run_
     assert frames[0].shape == (240, 240, 3)
     assert all(f.std() > 5 for f in frames[:: max(1, len(frames) // 5)]), "blank frames"
     assert f"{len(frames)} frames" in text
+    # the summary says why there are more frames than steps
+    assert (
+        f"{len(frames)} frames ({len(frames) / 10:.1f} s at 10 fps) of 2 episode(s): "
+        f"{sum(lengths)} steps, plus 2 start frame(s) (t = 0) and each episode's end held "
+        "5 frames"
+    ) in text
 
 
 @pytest.mark.slow

@@ -16,6 +16,7 @@ from crs_mujoco.record import video as render_mod
 from crs_mujoco.record.camera import AGENT_PAD, AGENTS_MIN_EXTENT, CAMERA_SMOOTHING, agents_views
 from crs_mujoco.record.caption import CAPTION_BAND_PX, caption_band
 from crs_mujoco.record.gl import GLFallbackWarning, select_gl_backend
+from crs_mujoco.record.legend import LEGEND_BAND_PX
 from crs_mujoco.record.style import PALETTE
 from crs_mujoco.record.trace import EpisodeRecorder, Frame
 from crs_mujoco.record.video import (
@@ -98,7 +99,7 @@ OVERLAY_POINTS = [
     ("rc ring of pursuer_1", ring_point(P1, CFG.rc, 270), (0, 0), "rc_ring"),
     ("rd ring (a dash) of pursuer_0", ring_point(P0, CFG.rd, 92.5), (0, 0), "rd_ring"),
     ("delayed link", (np.add(P0, E0)) / 2, (0, 0), "delayed"),
-    ("fresh link", (np.add(P1, E0)) / 2, (0, 0), "fresh"),
+    ("fresh link", 0.3 * np.array(E0) + 0.7 * np.array(P1), (0, 0), "fresh"),  # off E0's label
     ("stale marker (top edge)", STALE, (0, -MARKER_PX), "delayed"),
     ("capture ring", E1, (MARKER_PX * 1.6 * 1.2, 0), "capture"),
 ]
@@ -140,10 +141,14 @@ def test_a_trail_is_cut_into_straight_runs_of_bounded_length():
 
 
 def test_an_agent_out_of_play_is_faded(frames, renderer):
+    """evader_1, captured, against the same frame with it still in play: the same
+    sphere, mostly floor-white."""
     img = frames[1].astype(int)
-    (c0, r0), (c1, r1) = np.rint(renderer.pixel([E0, E1])).astype(int)
-    in_play, gone = img[r0, c0], img[r1, c1]
-    # The same blue sphere, the captured one mostly floor-white.
+    f = scene_frame()
+    still = Frame(**{**f.__dict__, "evader_in_play": np.array([True, True])})
+    alive = renderer.render(still, overlays=False).astype(int)
+    col, row = np.rint(renderer.pixel(E1)).astype(int)
+    in_play, gone = alive[row, col], img[row, col]
     assert gone[0] - in_play[0] > 60 and gone[2] - gone[0] < in_play[2] - in_play[0]
 
 
@@ -155,15 +160,6 @@ def test_a_frame_of_other_team_sizes_is_refused(renderer):
 
 
 # -- the default camera and the caption band -------------------------------------------
-def _same_gl_as_the_references(renderer) -> bool:
-    import mujoco
-
-    meta = json.loads((render_reference.DATA / "reference.json").read_text())
-    return meta["mujoco"] == mujoco.__version__ and meta[
-        "gl_renderer"
-    ] == render_reference.gl_renderer_string(renderer)
-
-
 def _assert_same_pixels(img: np.ndarray, ref: np.ndarray, exact: bool) -> None:
     assert img.shape == ref.shape
     if exact:
@@ -173,23 +169,30 @@ def _assert_same_pixels(img: np.ndarray, ref: np.ndarray, exact: bool) -> None:
         assert diff.mean() < 1.0 and (diff > 24).mean() < 0.005
 
 
+@pytest.mark.parametrize("style", sorted(render_reference.STYLES))
 @pytest.mark.parametrize("case", sorted(render_reference.CASES))
-def test_the_arena_camera_draws_what_the_renderer_drew_before_the_caption_band(case):
-    """The default camera's pixels, compared with frames the earlier renderer drew (its
-    caption switched off): the view alone fills a frame without caption, and below the
-    band it is the earlier frame at the view's size."""
-    assert render_reference.BAND == CAPTION_BAND_PX
-    cfg, frame, history = render_reference.CASES[case]()
+def test_the_arena_camera_draws_its_reference_frames(case, style):
+    """Today's frames, pixel for pixel, against the references in tests/data/render/
+    (`render_reference.py` draws them; a change to the drawing redraws them, and a
+    person looks at them): the frame as the videos have it, and the view alone."""
+    img, gl_renderer = render_reference.draw(case, style)
+    meta = json.loads((render_reference.DATA / "reference.json").read_text())
+    import mujoco
+
+    exact = (meta["gl_renderer"], meta["mujoco"]) == (gl_renderer, mujoco.__version__)
+    _assert_same_pixels(img, iio.imread(render_reference.reference_path(case, style)), exact)
+
+
+def test_the_plain_frame_is_the_view_alone_and_the_bands_frame_it():
+    """Without caption and legend the view fills the frame; with them it sits between
+    the caption band (top) and the legend band (bottom), at the frame's width."""
+    cfg, frame, history = render_reference.wall_2v2()
     size = render_reference.SIZE
-    with TraceRenderer(cfg, size, size, caption=False, headings=False) as r:
-        plain = r.render(frame, history)
-        exact = _same_gl_as_the_references(r)
-    _assert_same_pixels(plain, iio.imread(render_reference.reference_path(case, size)), exact)
-    with TraceRenderer(cfg, size, size, headings=False) as r:
-        framed = r.render(frame, history)
-        assert r.band == CAPTION_BAND_PX and r.view_height == size - r.band
-    ref = iio.imread(render_reference.reference_path(case, size - CAPTION_BAND_PX))
-    _assert_same_pixels(framed[CAPTION_BAND_PX:], ref, exact)
+    with TraceRenderer(cfg, size, size, **render_reference.STYLES["-plain"]) as r:
+        assert (r.band, r.legend_rows, r.view_height) == (0, 0, size)
+    with TraceRenderer(cfg, size, size) as r:
+        assert r.band == CAPTION_BAND_PX and r.legend_rows == LEGEND_BAND_PX
+        assert r.view_height == size - CAPTION_BAND_PX - LEGEND_BAND_PX
 
 
 def test_heading_markers_point_along_each_agents_last_move():
@@ -231,6 +234,106 @@ def test_the_caption_band_holds_the_caption_and_no_arena_pixel(camera):
     assert np.array_equal(img[:band], caption_band(*text, 480, band))  # nothing of the view
     assert (img[:band] == 0).all(-1).mean() > 0.7  # a black band ...
     assert (img[:band].min(-1) > 200).sum() > 200  # ... with white text on it
+
+
+@pytest.mark.parametrize("camera", ["arena", "agents"])
+def test_the_legend_band_says_what_each_overlay_colour_means_and_holds_no_arena_pixel(camera):
+    """A frame had no legend of its own."""
+    from crs_mujoco.record.legend import _over, legend_band, legend_items
+
+    cfg, frame, history = render_reference.wall_2v2()
+    with TraceRenderer(cfg, camera=camera) as r:
+        img = r.render(frame, history)
+        other = r.render(history[0], [])
+        rows = r.legend_rows
+    assert rows == LEGEND_BAND_PX
+    band = img[-rows:]
+    assert np.array_equal(band, legend_band(cfg, 480, rows)) and np.array_equal(band, other[-rows:])
+    words = [w for w, _, _ in legend_items(cfg)]
+    assert words == [
+        "rc ring",
+        "rd ring",
+        "links:",
+        "fresh",
+        "delayed",
+        "missing",
+        "stale",
+        "captured",
+    ]
+    for _, key, _ in legend_items(cfg):
+        if key is not None:  # each swatch is in the band, in the colour it shows in the arena
+            assert np.abs(band.astype(int) - _over(PALETTE[key])).max(-1).min() < 30, key
+    physical = EnvConfig(dynamics="physical", boundary="wall", obstacles="random:2")
+    assert "blocked" in [w for w, _, _ in legend_items(physical)]
+    with TraceRenderer(cfg, width=200, height=200) as small:  # too narrow to read: none
+        assert small.legend_rows == 0 and not small.labels.enabled
+
+
+def test_agents_of_one_side_are_drawn_in_shades_and_labelled():
+    """Three pursuers on one line were hard to tell apart."""
+    from crs_mujoco.record.style import agent_shades
+
+    base = (0.86, 0.24, 0.2, 1.0)
+    assert agent_shades(base, 1) == [base]
+    cfg, frame, history = render_reference.exit_3v2()
+    pos = np.concatenate([frame.pursuer_pos, frame.evader_pos])
+    with TraceRenderer(cfg) as r:
+        img = r.render(frame, history).astype(int)
+        centres = np.rint(r.pixel(pos)).astype(int)
+        rgba = r._rgba
+    # the pursuers' spheres, lit, differ from each other as much as from the evaders' hue
+    colour = np.array([img[row, col] for col, row in centres])
+    pursuers = colour[: cfg.n_pursuers][frame.pursuer_in_play]
+    assert all(np.abs(a - b).max() > 40 for i, a in enumerate(pursuers) for b in pursuers[i + 1 :])
+    assert len({tuple(c) for c in rgba[: cfg.n_pursuers].round(3)}) == cfg.n_pursuers
+    # a label (near-black text) just up and right of every agent; none without the legend
+    with TraceRenderer(cfg, legend=False) as r:
+        bare = r.render(frame, history).astype(int)
+        bare_centres = np.rint(r.pixel(pos)).astype(int)
+
+    def box(image, col, row) -> np.ndarray:
+        return image[max(row - 18, 0) : row, max(col + 2, 0) : col + 24]
+
+    in_play = np.concatenate([frame.pursuer_in_play, frame.evader_in_play])
+    for j, ((col, row), (bare_col, bare_row)) in enumerate(zip(centres, bare_centres)):
+        label, without = box(img, col, row), box(bare, bare_col, bare_row)
+        if in_play[j]:
+            assert (label.sum(-1) < 150).sum() > (without.sum(-1) < 150).sum() + 10, j
+        else:  # faded, as its agent is
+            assert label.shape == without.shape and (label != without).any(-1).sum() > 10, j
+
+
+def test_rings_are_drawn_inside_the_arena_only():
+    """rd rings were drawn past the walls."""
+    cfg = EnvConfig(boundary="wall", n_evaders=1, rc=10.0, rd=30.0)
+    frame = _frame([(3, 50), (80, 96)], [(60, 40)])
+    with TraceRenderer(cfg, caption=False, legend=False) as r:
+        img = r.render(frame).astype(int)
+        (left, top), (right, bottom) = r.pixel([(0, cfg.arena_size[1]), (cfg.arena_size[0], 0)])
+    orange = (img[..., 0] > 150) & (img[..., 2] < 90) & (img[..., 1] > 70) & (img[..., 1] < 210)
+    rows, cols = np.nonzero(orange)
+    outside = (cols < left - 3) | (cols > right + 3) | (rows < top - 3) | (rows > bottom + 3)
+    assert orange.sum() > 200 and not outside.any()  # the rings are drawn, and only inside
+    starts, ends = render_mod._clipped(
+        np.array([[-2.0, 1.0], [2.0, 1.0], [3.0, 1.0], [5.0, 5.0], [6.0, 6.0]]),
+        np.zeros(2),
+        np.array([4.0, 4.0]),
+    )  # crossing the west side, inside, leaving through the east side, outside
+    np.testing.assert_allclose(starts, [[0.0, 1.0], [2.0, 1.0], [3.0, 1.0]])
+    np.testing.assert_allclose(ends, [[2.0, 1.0], [3.0, 1.0], [4.0, 3.0]])
+
+
+def test_the_agents_camera_fills_the_frame_when_the_agents_are_by_a_wall():
+    """Pursuers side by side along a wall left the upper half of the frame empty: the
+    view held their rd rings' full width, past the wall too."""
+    cfg = EnvConfig(boundary="wall", rc=10.0, rd=20.0)
+    frames = [_frame([(5 + t, 3), (20 + t, 2)], [(12 + t, 1)]) for t in range(31)]
+    view = agents_views(frames, cfg, 1.0, 106.0)[-1]
+    top = view.centre[1] + view.extent / 2  # the rings reach y = 24 (+1 of RING_PAD)
+    assert view.extent < 30 and top < 3 + cfg.rd + 5
+    last = frames[-1]
+    pos = np.concatenate([last.pursuer_pos, last.evader_pos])
+    assert (np.abs(pos - view.centre) <= view.extent / 2 - AGENT_PAD + 1e-9).all()
 
 
 def test_overlays_off_leave_the_band_blank():

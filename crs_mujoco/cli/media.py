@@ -67,10 +67,12 @@ def _video(traces, out: Path, args: argparse.Namespace) -> dict:
         camera=args.camera,
         progress=not args.quiet,
     )
+    n = stats["episodes"]
     print(
         f"wrote {out}: {stats['frames']} frames ({stats['video_s']:.1f} s at {args.fps:g} fps) "
-        f"of {stats['episodes']} episode(s), rendered with MUJOCO_GL={backend} "
-        f"at {stats['frames_per_s']:.1f} frames/s"
+        f"of {n} episode(s): {stats['steps']} steps, plus {n} start frame(s) (t = 0) and "
+        f"each episode's end held {stats['hold_frames']} frames; rendered with "
+        f"MUJOCO_GL={backend} at {stats['frames_per_s']:.1f} frames/s"
     )
     return stats
 

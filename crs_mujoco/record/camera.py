@@ -1,8 +1,9 @@
 """The videos' cameras: what a top-down orthographic view frames, frame by frame.
 
 `CAMERAS`: `arena` frames the whole arena (the MJCF's `top` camera as it is); `agents`
-follows the agents in play (`agents_views`): their bounding box with the pursuers' rd
-rings, at least `AGENTS_MIN_EXTENT` cells, smoothed over the frames, kept over the arena
+follows the agents in play (`agents_views`): their bounding box, with the pursuers' rd
+rings (the parts inside the arena, all that is drawn) across the box's narrower side,
+at least `AGENTS_MIN_EXTENT` cells, smoothed over the frames, kept over the arena
 (the rule and why: docs/videos.md); `perspective` sees the whole arena at an angle
 (`perspective_camera`), the overlays drawn as in the top view.
 """
@@ -76,10 +77,14 @@ class _Framing:
         self.lo = (-margin, -margin)
         self.hi = (arena.size[0] + margin, arena.size[1] + margin)
         self.ring_pad = max(AGENT_PAD, max(config.pursuer_rd) + RING_PAD)
+        # the rings are drawn inside the arena only: past a wall there is nothing to frame
+        self.ring_lo = np.array([-RING_PAD, -RING_PAD])
+        self.ring_hi = np.array([arena.size[0] + RING_PAD, arena.size[1] + RING_PAD])
 
     def boxes(self, frames: Sequence[Frame], rings: bool) -> tuple[np.ndarray, np.ndarray]:
         """(T, 2) lo and hi corners per frame of the agents in play (of all agents where
-        none is), each with its pad: AGENT_PAD, and for a pursuer its rd ring when `rings`."""
+        none is), each with its pad: AGENT_PAD, and for a pursuer its rd ring when `rings`
+        (the part of it inside the arena, as it is drawn, with RING_PAD)."""
         n_p = len(frames[0].pursuer_pos)
         pos = np.stack([np.concatenate([f.pursuer_pos, f.evader_pos]) for f in frames]).astype(
             np.float64
@@ -90,8 +95,13 @@ class _Framing:
         if rings:
             pad[:n_p] = self.ring_pad
         pad = pad[None, :, None]
-        lo = np.where(in_play[..., None], pos - pad, np.inf).min(1)
-        hi = np.where(in_play[..., None], pos + pad, -np.inf).max(1)
+        lo, hi = pos - pad, pos + pad
+        if rings:  # a ring's box ends RING_PAD past the arena's side, as its drawing does
+            agent_lo, agent_hi = pos - AGENT_PAD, pos + AGENT_PAD
+            lo = np.minimum(np.maximum(lo, self.ring_lo), agent_lo)
+            hi = np.maximum(np.minimum(hi, self.ring_hi), agent_hi)
+        lo = np.where(in_play[..., None], lo, np.inf).min(1)
+        hi = np.where(in_play[..., None], hi, -np.inf).max(1)
         return lo, hi
 
     def clip(self, cx: float, cy: float, extent: float) -> tuple[float, float, float]:
@@ -105,10 +115,19 @@ class _Framing:
             out.append((lo + hi) / 2 if 2 * half >= hi - lo else min(max(c, lo + half), hi - half))
         return out[0], out[1], extent
 
-    def fit(self, lo, hi) -> tuple[float, float, float]:
-        """The smallest view (at least AGENTS_MIN_EXTENT high) holding the box, clipped."""
-        extent = max(hi[1] - lo[1], (hi[0] - lo[0]) / self.aspect, AGENTS_MIN_EXTENT)
-        return self.clip((lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, extent)
+    def fit(self, lo, hi, agent_lo, agent_hi) -> tuple[float, float, float]:
+        """The target view, clipped: at least AGENTS_MIN_EXTENT high, holding the agents'
+        box (agent_lo, agent_hi) and the rings' box (lo, hi) across its narrower side
+        (in view units): a view that held the rings' longer side too would leave the
+        rest of the frame empty (pursuers side by side along a wall: a wide, low box).
+        Centred on the rings' box, moved as little as possible to hold the agents."""
+        need = max(agent_hi[1] - agent_lo[1], (agent_hi[0] - agent_lo[0]) / self.aspect)
+        rings = min(hi[1] - lo[1], (hi[0] - lo[0]) / self.aspect)
+        extent = max(need, rings, AGENTS_MIN_EXTENT)
+        cx, cy, extent = self.contain(
+            (lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, extent, agent_lo, agent_hi
+        )
+        return self.clip(cx, cy, extent)
 
     def contain(self, cx: float, cy: float, extent: float, lo, hi) -> tuple[float, float, float]:
         """The view grown and moved as little as possible to hold the box."""
@@ -130,8 +149,11 @@ def agents_views(
     """The agents camera's view of each frame, given the frames before it.
 
     Per frame, the target is the smallest view (at least AGENTS_MIN_EXTENT cells high)
-    holding every agent in play with AGENT_PAD cells around it and each pursuer's rd ring
-    (with its rc ring) with RING_PAD cells beyond. The view moves towards it by
+    holding every agent in play with AGENT_PAD cells around it and, across the narrower
+    side of their box, each pursuer's rd ring (with its rc ring) with RING_PAD cells
+    beyond, as far as the ring lies inside the arena (the videos draw no ring past a
+    wall); along the longer side the rings may be cut, so that the frame is not half
+    empty (pursuers side by side along a wall ring a wide, low box). The view moves towards it by
     `smoothing` of the gap in centre and in extent (an exponential moving average; 1
     follows the target exactly), then grows or moves just enough to hold every agent in
     play (with AGENT_PAD), so the average never loses one. It is at most the arena view's
@@ -150,7 +172,9 @@ def agents_views(
     agent_lo, agent_hi = framing.boxes(frames, rings=False)
     views: list[View] = []
     for t in range(len(frames)):
-        tx, ty, te = framing.fit(ring_lo[t].tolist(), ring_hi[t].tolist())
+        tx, ty, te = framing.fit(
+            ring_lo[t].tolist(), ring_hi[t].tolist(), agent_lo[t].tolist(), agent_hi[t].tolist()
+        )
         if t == 0:
             cx, cy, extent = tx, ty, te
         else:

@@ -33,3 +33,22 @@ CAPTION_RGBA: dict[str, RGBA] = {"band": (0.0, 0.0, 0.0, 1.0), "text": (1.0, 1.0
 """The videos' caption band above the view: the black of the view's margin, white text."""
 ARENA_RGBA: dict[str, RGBA] = {"wall": (0.25, 0.25, 0.25, 1.0), "exit": (0.55, 0.55, 0.85, 1.0)}
 """The arena's outline in the MCAP scene, by boundary mode."""
+AGENT_SHADES = (0.15, -0.6)
+"""Mix of white (> 0) or black (< 0) in the first and the last shade of one side's
+agents (`agent_shades`), the rest evenly between: mostly darker, since the lit spheres
+come out lighter than their colour and a pale one would fade into the white floor."""
+
+
+def agent_shades(rgba, n: int) -> list[RGBA]:
+    """n shades of one side's colour (its MJCF `rgba`), lightest first, so that agents
+    of one side stand apart in a video: one agent keeps the colour itself."""
+    r, g, b, a = (float(c) for c in rgba)
+    first, last = AGENT_SHADES
+    shades = []
+    for i in range(n):
+        s = 0.0 if n == 1 else first + (last - first) * i / (n - 1)
+        if s < 0:  # towards black
+            shades.append((r * (1 + s), g * (1 + s), b * (1 + s), a))
+        else:  # towards white
+            shades.append((r + (1 - r) * s, g + (1 - g) * s, b + (1 - b) * s, a))
+    return shades

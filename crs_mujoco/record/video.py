@@ -7,21 +7,24 @@ overlay geoms to the renderer's scene:
 
 | overlay        | drawn for                                  | colour (`PALETTE` key)         |
 |----------------|--------------------------------------------|--------------------------------|
-| agent disc     | every agent, under its sphere (faded when out of play) | the sphere's MJCF colour |
-| rc ring        | each pursuer in play, radius `rc`          | `rc_ring`                      |
-| rd ring        | each pursuer in play, radius `rd` (dashed) | `rd_ring`                      |
+| agent disc     | every agent, under its sphere (faded when out of play) | its shade of its side's MJCF colour (`style.agent_shades`) |
+| agent label    | every agent, beside its disc: `P0`, ..., `E0`, ... (`record.legend`) | near-black, white halo |
+| rc ring        | each pursuer in play, radius `rc`, inside the arena only | `rc_ring`                |
+| rd ring        | each pursuer in play, radius `rd` (dashed), inside the arena only | `rd_ring`       |
 | link           | each pursuer in play to each evader in play | `fresh` / `delayed` / `missing` / `stale` (its regime) |
 | old position   | a DELAYED link: square at the perceived (t - d) cell; a STALE link: ring at its last report's cell | `delayed` / `stale` |
 | trail          | each agent's last `trail` cells, fading    | the agent's colour, faint      |
 | capture marker | each captured evader, on its capture cell  | `capture`                      |
 | caption        | a band above the view: t, rc, rd, tau, evaders captured | `CAPTION_RGBA` (white on black) |
+| legend         | a band below the view: what each overlay colour means (`record.legend`) | white band |
 
 Two cameras look straight down, orthographic (`CAMERAS`): `arena` frames the whole
 arena (the MJCF's `top` camera as it is), `agents` follows the agents in play (`View`,
-`agents_views`: their bounding box with the pursuers' rd rings, at least
-`AGENTS_MIN_EXTENT` cells, smoothed over the frames, kept over the arena). The caption
-sits in a band of `CAPTION_BAND_PX` rows above the view, never over the arena: the view
-is rendered below it, at the frame's width and the rest of its height.
+`agents_views`: their bounding box with the pursuers' rd rings across its narrower side,
+at least `AGENTS_MIN_EXTENT` cells, smoothed over the frames, kept over the arena). The
+caption sits in a band of `CAPTION_BAND_PX` rows above the view and the legend in one of
+`legend.LEGEND_BAND_PX` rows below it, never over the arena: the view is rendered
+between them, at the frame's width and the rest of its height.
 
 Sizes of the overlays are in pixels (`*_PX`), converted to metres through the view's
 orthographic extent at every frame, so a frame reads the same whatever the arena size
@@ -60,7 +63,8 @@ from crs_mujoco.record.caption import caption_band, caption_rows, delay_caption,
 from crs_mujoco.record.draw import SceneDrawer
 from crs_mujoco.record.encode import VIDEO_FORMATS, check_video_path, write_video
 from crs_mujoco.record.gl import install_hint, select_gl_backend
-from crs_mujoco.record.style import PALETTE, REGIME_RGBA
+from crs_mujoco.record.legend import AgentLabels, legend_band, legend_rows
+from crs_mujoco.record.style import PALETTE, REGIME_RGBA, agent_shades
 from crs_mujoco.record.trace import EpisodeTrace, Frame
 from crs_mujoco.sim.physics import TOP_CAMERA, TiledPhysics, agent_names, env_spec
 
@@ -126,6 +130,26 @@ def _circle(segments: int) -> np.ndarray:
 _UNIT_CIRCLE = _circle(RING_SEGMENTS)
 
 
+def _clipped(points: np.ndarray, lo, hi, every: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    """The segments points[s] -> points[s + 1] (every `every`-th, s = 0, every, ...) cut
+    to the box [lo, hi] (Liang-Barsky): (K, 2) starts and ends of the parts inside it;
+    a segment wholly outside is left out."""
+    a, b = points[:-1:every], points[1::every]
+    d = b - a
+    t0, t1 = np.zeros(len(a)), np.ones(len(a))
+    keep = np.ones(len(a), dtype=bool)
+    for p, q in ((-d, a - lo), (d, hi - a)):
+        for axis in (0, 1):
+            pa, qa = p[:, axis], q[:, axis]
+            keep &= ~((pa == 0) & (qa < 0))  # parallel to this side and outside it
+            with np.errstate(divide="ignore", invalid="ignore"):
+                r = qa / pa
+            t0 = np.where(pa < 0, np.maximum(t0, r), t0)
+            t1 = np.where(pa > 0, np.minimum(t1, r), t1)
+    keep &= t0 < t1
+    return (a + t0[:, None] * d)[keep], (a + t1[:, None] * d)[keep]
+
+
 def _apply_arena_visual(model: mujoco.MjModel, config: EnvConfig) -> None:
     """Give `model` the headlight and render quality of the arena's MJCF.
 
@@ -170,6 +194,10 @@ class TraceRenderer:
     the view fills the frame.
     headings: draw each agent's heading marker (its last move), so that an agent reads
     as a small planar robot: a body and where it is going.
+    legend: draw the legend band below the view (what each overlay colour means) and
+    each agent's label (`P0`, ..., `E0`, ...) beside it (`record.legend`; not on frames
+    narrower than `legend.LEGEND_MIN_WIDTH_PX`, nor labels through the perspective
+    camera).
     """
 
     def __init__(
@@ -182,6 +210,7 @@ class TraceRenderer:
         camera: str = "arena",
         caption: bool = True,
         headings: bool = True,
+        legend: bool = True,
     ) -> None:
         self.headings = headings
         if camera not in CAMERAS:
@@ -197,7 +226,14 @@ class TraceRenderer:
         self.camera = camera
         self.band = caption_rows(self.width, self.height) if caption else 0
         """Rows of the caption band at the top of the frame (0: no caption)."""
-        self.view_height = self.height - self.band
+        self.legend_rows = legend_rows(self.width, self.height) if legend else 0
+        """Rows of the legend band at the bottom of the frame (0: no legend)."""
+        self.view_height = self.height - self.band - self.legend_rows
+        self._legend = (
+            legend_band(config, self.width, self.legend_rows) if self.legend_rows else None
+        )
+        self.labels = AgentLabels(config, self.width)
+        self.labels.enabled &= legend and camera != "perspective"
         self.physics = TiledPhysics(config, 1)
         model = self.physics.model
         self.camera_name = self.physics.camera_name(0)
@@ -229,8 +265,13 @@ class TraceRenderer:
         self.metres_per_px = self.view.extent / self.view_height
         names = agent_names(config)
         self._geom_ids = np.array([model.geom(f"{prefix}{n}/sphere").id for n in names])
-        self._rgba = model.geom_rgba[self._geom_ids].copy()
-        """(N, 4) the MJCF colours of the agents, pursuers first."""
+        mjcf_rgba = model.geom_rgba[self._geom_ids]
+        n_p = config.n_pursuers
+        self._rgba = np.array(
+            agent_shades(mjcf_rgba[0], n_p) + agent_shades(mjcf_rgba[n_p], config.n_evaders)
+        )
+        """(N, 4) the agents' colours, pursuers first: shades of their side's MJCF colour
+        (`style.agent_shades`), so that agents of one side are told apart."""
         self._radius = model.geom_size[self._geom_ids, 0].copy()
         if config.physical:  # the bodies' own radii (one per agent, or one for all)
             self._radius = np.asarray(config.agent_radii, dtype=np.float64)
@@ -316,7 +357,14 @@ class TraceRenderer:
         out = np.empty((self.height, self.width, 3), np.uint8)
         if self.band:
             out[: self.band] = self._band(self._caption(frame) if overlays else ("", ""))
-        self.renderer.render(out=out[self.band :])
+        self.renderer.render(out=out[self.band : self.band + self.view_height])
+        if self._legend is not None:
+            out[self.band + self.view_height :] = self._legend
+        if overlays and self.labels.enabled:
+            centres = self.pixel(pos)
+            radius = np.maximum(self._radius / self.metres_per_px, AGENT_PX)
+            alpha = np.where(in_play, 1.0, OUT_OF_PLAY_ALPHA)
+            self.labels.draw(out, centres, radius, alpha)
         return out
 
     def _aim(self, view: View) -> None:
@@ -349,19 +397,15 @@ class TraceRenderer:
         px = self.metres_per_px
         pursuers = frame.pursuer_pos.astype(np.float64) + self._origin
         evaders = frame.evader_pos.astype(np.float64) + self._origin
-        # Rings around each pursuer in play.
+        # Rings around each pursuer in play, inside the arena only (nothing is sensed
+        # past a wall or an exit).
         rc, rd = cfg.pursuer_rc, cfg.pursuer_rd  # each pursuer's own radii
+        lo, hi = self._origin, self._origin + np.asarray(cfg.arena.size, dtype=np.float64)
         for i in np.flatnonzero(frame.pursuer_in_play):
-            self.draw.polyline(
-                pursuers[i] + rc[i] * _UNIT_CIRCLE, "ring", PALETTE["rc_ring"], RING_PX
-            )
-            self.draw.polyline(
-                pursuers[i] + rd[i] * _UNIT_CIRCLE,
-                "ring",
-                PALETTE["rd_ring"],
-                RING_PX,
-                every=RD_DASH,
-            )
+            for radius, key, every in ((rc[i], "rc_ring", 1), (rd[i], "rd_ring", RD_DASH)):
+                starts, ends = _clipped(pursuers[i] + radius * _UNIT_CIRCLE, lo, hi, every)
+                for a, b in zip(starts, ends):
+                    self.draw.segment(a, b, "ring", PALETTE[key], RING_PX)
         # Trails, oldest segment faintest.
         if history:
             track = (
@@ -474,12 +518,14 @@ def render_video(
     """Render the episodes one after another into one video file at `path` (an .mp4,
     .mkv or .mov: `encode.VIDEO_FORMATS`).
 
-    Each episode's last frame is held for `hold_frames` extra frames (default: half a
-    second), so the video has sum(len(trace.frames) + hold_frames) frames. Episodes of
+    An episode of T steps has T + 1 frames (t = 0, its start, to T), and its last frame
+    is held for `hold_frames` extra frames (default: half a second), so the video has
+    sum(T + 1 + hold_frames) frames. Episodes of
     other configs get their own renderer. camera: 'arena' or 'agents' (`TraceRenderer`).
     progress: a progress bar over the frames on stderr (gone when the video is written).
-    Returns {"path", "episodes", "frames", "video_s", "wall_s", "frames_per_s"}
-    (frames_per_s: rendered and encoded per second of wall time).
+    Returns {"path", "episodes", "steps", "hold_frames", "frames", "video_s", "wall_s",
+    "frames_per_s"} (steps: of all the episodes; frames_per_s: rendered and encoded per
+    second of wall time).
     """
     from tqdm.auto import tqdm
 
@@ -514,6 +560,8 @@ def render_video(
     return {
         "path": str(path),
         "episodes": len(traces),
+        "steps": sum(trace.length for trace in traces),
+        "hold_frames": hold,
         "frames": count,
         "video_s": count / fps,
         "wall_s": wall,
