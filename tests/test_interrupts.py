@@ -28,6 +28,7 @@ from crs_mujoco.learn.trainer import Trainer
 
 TRAIN = ["train", *TINY, "--episodes", "6", "--test-episodes", "3", "--seeds", "2"]
 TRAIN += ["--set", "run.checkpoint_every=2", "--log-episodes", "train:all,test:all"]
+TRAIN += ["--set", "dqn.eps_decay_episodes=3"]  # no warning that exploration is cut short
 GRID = """\
 [grid]
 experiment = "delay"

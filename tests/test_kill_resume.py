@@ -34,6 +34,8 @@ TRAIN = [
     *[item for item in TINY if item != "--quiet"],
     "--set",
     "run.checkpoint_every=2",
+    "--set",
+    "dqn.eps_decay_episodes=25",
     "--episodes",
     "50",
     "--test-episodes",

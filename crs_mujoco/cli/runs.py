@@ -40,6 +40,7 @@ def cmd_rollout(args: argparse.Namespace) -> Path | None:
 
     try:
         out = out_folder(args.out)
+        presets.refuse_repeated_set(args.set, sections=("env",))
         fields = {}
         for item in args.set:
             _, name, value = presets.parse_override(item, sections=("env",))
@@ -72,6 +73,7 @@ def cmd_rollout(args: argparse.Namespace) -> Path | None:
 
 def _run_sections(args: argparse.Namespace) -> dict:
     sections = presets.load_preset(args.preset)
+    presets.refuse_repeated_set(args.set)
     for item in args.set:
         presets.apply_override(sections, item)
     if args.seeds is not None and args.seeds < 1:
@@ -91,20 +93,26 @@ def _run_sections(args: argparse.Namespace) -> dict:
     return sections
 
 
-def _log_selection(args: argparse.Namespace):
+def _log_selection(args: argparse.Namespace, test_episodes: int = 1):
+    """The --log-episodes / --log-runs selection; not given, train logs its first test
+    episode (`test:0`, nothing without test episodes) and eval nothing."""
     from crs_mujoco.record.mcap.selection import LogSelection
 
-    return LogSelection.parse(args.log_episodes, args.log_runs)
+    spec = args.log_episodes
+    if spec is None:
+        spec = "test:0" if args.command == "train" and test_episodes else "none"
+    return LogSelection.parse(spec, args.log_runs)
 
 
 def cmd_train(args: argparse.Namespace) -> Path:
-    from crs_mujoco.experiments.runs import train
+    from crs_mujoco.experiments.runs import check_log_episodes, train
 
     try:
         out = out_folder(args.out)
         run = presets.build_run(_run_sections(args))
-        log = _log_selection(args)
+        log = _log_selection(args, run.test_episodes)
         log.check_runs(len(run.seeds))
+        check_log_episodes(log, run)
         device = _device(run, args.device)
     except (TypeError, ValueError) as err:
         raise SystemExit(f"error: {err}") from None
@@ -180,7 +188,7 @@ def cmd_eval(args: argparse.Namespace) -> Path:
 def _log_options(p: argparse.ArgumentParser, default: str) -> None:
     p.add_argument(
         "--log-episodes",
-        default=default,
+        default=None,
         metavar="SELECTION",
         help="episodes written as MCAP logs under OUT/logs/: comma-separated [train:|test:]"
         "EPISODES, EPISODES = all, all/S, N, A-B or A-B/S (every S-th), per run, from 0; "
@@ -229,7 +237,7 @@ def add_parsers(sub) -> None:
         help="also log every episode's metrics and the losses to OUT/tensorboard/ "
         "(needs the tensorboard extra)",
     )
-    _log_options(tr, "test:0")
+    _log_options(tr, "test:0; none without test episodes")
     tr.set_defaults(func=cmd_train)
     ev = sub.add_parser("eval", help="test a trained run, or fixed policies on its config")
     ev.add_argument("--run", required=True, help="a run folder written by train")

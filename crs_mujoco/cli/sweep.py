@@ -31,7 +31,7 @@ def format_sweep_summary(summary: dict) -> str:
         )
     lines.append(
         f"rows in       {summary['out']}/rows/; figures and verdicts: "
-        f"python -m analysis {summary['out']} --out {summary['out']}/analysis"
+        f"crs-mujoco analyze {summary['out']} --out {summary['out']}/analysis"
     )
     return "\n".join(lines)
 

@@ -246,6 +246,7 @@ def expand(
         names.extend(ALL_PRESETS if name == "all" else [name])
     if not names:
         raise ValueError("no preset given")
+    preset_files.refuse_repeated_set(overrides)
     set_run = preset_files.run_items(overrides)
     if "seeds" in set_run:
         raise ValueError(f"--set {set_run['seeds']}: a sweep's seeds are 0..S-1 of --seeds S")

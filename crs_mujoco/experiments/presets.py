@@ -158,6 +158,21 @@ def refuse_option_against_set(given: dict[str, str], options: dict[str, tuple]) 
             )
 
 
+def refuse_repeated_set(items: Sequence[str], sections: tuple[str, ...] = tuple(SECTIONS)) -> None:
+    """Refuse two `--set` items that give one field different values (`--set
+    dqn.lr=1e-3 --set lr=1e-4`): which was meant cannot be told (the last one won). The
+    same value twice is harmless and accepted."""
+    given: dict[tuple[str, str], tuple[str, Any]] = {}
+    for item in items:
+        section, name, value = parse_override(item, sections)
+        if (section, name) in given and given[section, name][1] != value:
+            raise ValueError(
+                f"--set {given[section, name][0]} and --set {item} set {section}.{name} to "
+                "different values: give it once"
+            )
+        given.setdefault((section, name), (item, value))
+
+
 def apply_override(sections: Sections, item: str) -> tuple[str, str]:
     """Apply one `--set` item to preset sections; returns the (section, field) it set."""
     section, name, value = parse_override(item)

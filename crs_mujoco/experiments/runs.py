@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import sys
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -128,6 +129,41 @@ def _drive(
     bar.close()
 
 
+def exploration_warning(run: RunConfig) -> str | None:
+    """A one-line warning when the ε-greedy schedule is cut short: the run trains fewer
+    episodes than ε takes to decay (`--episodes 60` with the default decay over 500 ends
+    at ε = 0.886), so the test measures a policy trained while still exploring. None
+    when the decay ends within the training, or nothing learns."""
+    if not (run.train_episodes and any(run.learns(side) for side in ("pursuer", "evader"))):
+        return None
+    dqn = run.dqn
+    if run.train_episodes >= dqn.eps_decay_episodes:
+        return None
+    last = float(dqn.epsilon(run.train_episodes - 1))
+    return (
+        f"warning: exploration ends at epsilon {last:.3f}, not dqn.eps_end={dqn.eps_end}: it "
+        f"decays over dqn.eps_decay_episodes={dqn.eps_decay_episodes} training episodes and "
+        f"this run trains {run.train_episodes}; to end it half-way, as the paper's protocol "
+        f"does, add --set dqn.eps_decay_episodes={max(1, run.train_episodes // 2)}"
+    )
+
+
+def check_log_episodes(log: LogSelection | None, run: RunConfig) -> None:
+    """Refuse, before any work, a `--log-episodes` item that names an episode beyond the
+    phase's episodes in `run` (`test:99` with 3 test episodes, `train:0-999` with 500):
+    it would log nothing, or less than it says, without a word. `all` names every
+    episode there is, however many."""
+    for phase, first, last, _ in () if log is None else log.ranges:
+        count = run.train_episodes if phase == "train" else run.test_episodes
+        if last >= count:
+            named = f"{phase}:{first}" if first == last else f"{phase}:{first}-{last}"
+            have = f"episodes 0-{count - 1}" if count else "none"
+            raise ValueError(
+                f"--log-episodes {named} names {phase} episode {last}, but the run has "
+                f"{count} {phase} episode(s) ({have}); episodes count from 0"
+            )
+
+
 def _logger(folder: Path, log: LogSelection | None, layout: str, labels: dict, provenance: dict):
     if log is None or log.empty:
         return None
@@ -159,9 +195,13 @@ def train(
     out = Path(out)
     if log is not None:
         log.check_runs(len(run.seeds))
+    check_log_episodes(log, run)
     check_buildable(run.game)
     with hold(out, "train", check=lambda: _check_train_folder(out, run)):
         remove_stale_temporaries(out)
+        warning = exploration_warning(run)
+        if warning is not None:
+            print(warning, file=sys.stderr)
         return _train(run, out, provenance, progress, log, log_layout, tensorboard)
 
 
@@ -312,6 +352,7 @@ def evaluate(
         test_episodes=trained.test_episodes if episodes is None else episodes,
         frozen=("pursuer", "evader"),
     )
+    check_log_episodes(log, run)
     trainer = Trainer(run)
     networks = {}
     needs = [side for side in ("pursuer", "evader") if trainer.sides[side].learner is not None]

@@ -374,6 +374,7 @@ def run_sweep(
     # the sweeps of this grid (its shards) share the folder; any other command is refused
     with hold(out, "sweep", run_key(sorted(grid["cells"])), check=check):
         remove_stale_temporaries(out)
+        _warn_exploration(cells)
         return _sweep(
             cells,
             check_grid(out, grid),
@@ -388,6 +389,16 @@ def run_sweep(
             checkpoint_minutes,
             progress,
         )
+
+
+def _warn_exploration(cells: Sequence[Cell]) -> None:
+    """One line when some cells' exploration does not end within their training
+    (`runs.exploration_warning`), naming how many."""
+    from crs_mujoco.experiments.runs import exploration_warning
+
+    short = [w for w in (exploration_warning(c.run) for c in cells) if w is not None]
+    if short:
+        print(f"{short[0]} (in {len(short)} of {len(cells)} cells)", file=sys.stderr)
 
 
 def _sweep(
