@@ -8,7 +8,7 @@ against 1 evader, greedy rule policies for both sides, trails of 20 positions):
    trails, captures, caption), through `render_trace`;
 2. the same frames without overlays (the bodies and the arena only), for comparison,
    and with overlays but no anti-aliasing (`samples=0`);
-3. `write_video` (libx264, yuv420p, through imageio-ffmpeg) of the frames rendered in 1,
+3. `write_video` (libx264, yuv420p, piped to imageio-ffmpeg's ffmpeg) of the frames rendered in 1,
    already in memory: the encode rate alone;
 4. `render_video` of the same episodes to mp4: rendering and encoding together.
 
