@@ -698,6 +698,29 @@ def test_a_log_write_past_the_file_size_limit_names_the_file_and_keeps_the_old_o
     assert [p.name for p in tmp_path.iterdir()] == ["episodes.mcap"], "no temporary is left"
 
 
+def test_the_background_writer_reports_a_failed_write_as_the_oserror_naming_the_file(
+    played, tmp_path
+):
+    """It raised a RuntimeError carrying the writer's traceback (a traceback at the CLI)."""
+    import errno
+
+    from test_temporaries import file_size_limit
+
+    from crs_mujoco.record.mcap.background import BackgroundWriter
+
+    path = tmp_path / "test" / "run000-ep000000.mcap"
+    with file_size_limit(4_000):  # the writer process, started here, inherits the limit
+        writer = BackgroundWriter()
+    try:
+        writer.submit((str(path), "x.mcap", {}, {}, 20, played[0][2], True))
+        with pytest.raises(OSError) as caught:
+            list(writer.results(wait=True))
+    finally:
+        writer.close()
+    assert caught.value.errno == errno.EFBIG and caught.value.filename == str(path)
+    assert not path.parent.exists() or not list(path.parent.iterdir())
+
+
 # ---------------------------------------------------------------- selection
 
 

@@ -11,7 +11,9 @@ from crs_mujoco.record.mcap.writer import abort_open, write_task
 def serve() -> None:
     """The writer process: `write_task` argument tuples in on stdin, results out on stdout.
 
-    Every message is one pickle; a result is ("ok", entry) or ("error", text).
+    Every message is one pickle; a result is ("ok", entry), ("oserror", (errno,
+    strerror, filename)) for a file that could not be written (a full disk, `File too
+    large`: the training process raises it as the OSError it is) or ("error", text).
     """
     import pickle
     import traceback
@@ -25,6 +27,8 @@ def serve() -> None:
             break
         try:
             reply = ("ok", write_task(*args))
+        except OSError as err:
+            reply = ("oserror", (err.errno, err.strerror or str(err), err.filename))
         except BaseException as err:  # reported to the training process, which raises
             reply = ("error", f"{type(err).__name__}: {err}\n{traceback.format_exc()}")
         pickle.dump(reply, outbox)
@@ -90,6 +94,8 @@ class BackgroundWriter:
             except queue.Empty:
                 return
             self.received += 1
+            if kind == "oserror":  # one line naming the file, as an OSError here would be
+                raise OSError(*value)
             if kind == "error":
                 raise RuntimeError(f"writing an MCAP log failed: {value}")
             yield value
