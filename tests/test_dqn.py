@@ -30,13 +30,7 @@ CPU = torch.device("cpu")
 PROPS = settings(max_examples=100, deadline=None)
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _one_torch_thread():
-    # tiny matmuls are much slower with several threads on a busy machine
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 # ---------------------------------------------------------------- masked_argmax / masked_max

@@ -54,12 +54,7 @@ device = "cpu"
 """Two cells, one chunk, about a second."""
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _one_torch_thread():
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 # -- helpers --------------------------------------------------------------------------

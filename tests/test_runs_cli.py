@@ -40,13 +40,7 @@ n_pursuers = {n_pursuers}
 SUMMARY_KEYS = ("success_rate", "success_ci95", "mean_steps", "mean_steps_ci95", "exit_rate")
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _one_torch_thread():
-    # tiny matmuls are much slower with several threads on a busy machine
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def write_preset(folder: Path, n_pursuers: int = 2, evader: str = "rule") -> Path:

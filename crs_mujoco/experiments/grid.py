@@ -15,7 +15,7 @@ configuration (a `RunConfig` without seeds); its id is a hash of that configurat
 the same configuration reached from two presets is one cell, trained once.
 
 Running: cells are grouped by what one `Trainer` batches (the env shape fields of
-`rules.SHAPE_FIELDS` and the run fields of `trainer.COMMON_FIELDS`; with `mix_teams`
+`game.params.SHAPE_FIELDS` and the run fields of `learn.run.COMMON_FIELDS`; with `mix_teams`
 the team sizes are not split, since one Trainer can hold several), and each group's
 (cell, seed) runs are cut into chunks of at most `max_runs`, each trained and tested in
 lockstep by one Trainer.

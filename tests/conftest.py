@@ -1,0 +1,19 @@
+"""Fixtures shared by several test modules."""
+
+from __future__ import annotations
+
+import pytest
+
+
+@pytest.fixture(scope="module")
+def one_torch_thread():
+    """torch on one thread for a whole module: tiny matmuls are much slower with several
+    threads on a busy machine. A module asks for it with
+    `pytestmark = pytest.mark.usefixtures("one_torch_thread")`; the thread count comes
+    back at the module's end."""
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
