@@ -157,3 +157,19 @@ from crs_mujoco.record.encode import write_video
 
 write_video(sys.argv[1], [np.zeros((16, 16, 3), np.uint8)] * 2, fps=5)
 """
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["render", "--run", "RUN", "--out", ""],
+        ["replay", "LOG", "--video", " "],
+        ["replay", "LOG", "--json", ""],
+    ],
+)
+def test_an_empty_output_path_is_refused(tmp_path, argv):
+    """An empty --out named the current folder ('--out . is a folder')."""
+    argv = [str(tmp_path) if a in ("RUN", "LOG") else a for a in argv]
+    option = argv[-2]
+    with pytest.raises(SystemExit, match=f"error: {option} '\\s*' is invalid: expected a"):
+        main(argv)

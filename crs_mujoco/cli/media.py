@@ -46,11 +46,18 @@ def check_video_options(args: argparse.Namespace, video: str | None) -> None:
         from crs_mujoco.record.encode import VIDEO_FORMATS, video_format
 
         option = "--video" if args.command == "replay" else "--out"
+        _refuse_empty(option, video, f"a video file path ({', '.join(VIDEO_FORMATS)})")
         try:
             writable_file(Path(video), option, f"a video file path ({', '.join(VIDEO_FORMATS)})")
             video_format(video, option)
         except ValueError as err:
             raise SystemExit(f"error: {err}") from None
+
+
+def _refuse_empty(option: str, value: str, expected: str) -> None:
+    """An empty path (`--out ""`) would name the current folder: refuse it."""
+    if not value.strip():
+        raise SystemExit(f"error: {option} {value!r} is invalid: expected {expected}")
 
 
 def _video(traces, out: Path, args: argparse.Namespace) -> dict:
@@ -89,6 +96,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
     if args.video is not None:
         check_video_options(args, args.video)
     if args.json is not None:
+        _refuse_empty("--json", args.json, "a .json file path")
         try:
             writable_file(Path(args.json), "--json", "a .json file path")
         except ValueError as err:
