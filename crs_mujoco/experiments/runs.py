@@ -190,7 +190,7 @@ def train(
     (the command line), SIGINT or SIGTERM ends the lockstep in flight, writes the
     checkpoint and raises `interrupts.Interrupted`.
     """
-    from crs_mujoco.sim.physics import check_buildable
+    from crs_mujoco.sim.mjcf import check_buildable
 
     out = Path(out)
     if log is not None:

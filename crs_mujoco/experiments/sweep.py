@@ -345,7 +345,7 @@ def run_sweep(
     `shard=(i, n)` trains only the chunks whose index is i modulo n, so that n processes
     (or machines sharing the folder) can split one grid; each writes its own rows.
     """
-    from crs_mujoco.sim.physics import check_buildable
+    from crs_mujoco.sim.mjcf import check_buildable
 
     if not (isinstance(checkpoint_minutes, (int, float)) and math.isfinite(checkpoint_minutes)) or (
         checkpoint_minutes < 0
