@@ -69,6 +69,14 @@ def error_of(argv: list[str]) -> str:
     pytest.fail(f"accepted (returned {result!r}) instead of a one-line error")
 
 
+def without_set(argv: list[str], item: str) -> list[str]:
+    """`argv` without its `--set item` (to set that field to another value: two values
+    for one field are refused)."""
+    at = argv.index(item)
+    assert argv[at - 1] == "--set", argv
+    return argv[: at - 1] + argv[at + 1 :]
+
+
 def assert_clear(message: str, *needles) -> None:
     """One line, `error: ...`, naming every needle."""
     assert "\n" not in message.strip(), f"not one line: {message!r}"
@@ -633,7 +641,8 @@ def test_a_huge_arena_fails_before_anything_is_written(tmp_path):
     """
     out = tmp_path / "run"
     try:
-        main([*TRAIN, "--set", "env.arena_size=[100000,100000]", "--out", str(out)])
+        huge = ["--set", "env.arena_size=[100000,100000]"]
+        main([*without_set(TRAIN, "env.arena_size=[20,20]"), *huge, "--out", str(out)])
     except SystemExit as stop:
         assert_clear(str(stop.code), "arena_size")
         assert not (out / "config.json").exists()
@@ -643,7 +652,7 @@ def test_an_arena_of_170_cells_or_more_plays(tmp_path):
     """Any arena with a side of 170 cells or more failed: "fovy too large in camera 'top'"
     (found with the huge-arena case: the limit is far below "huge")."""
     try:
-        main([*ROLLOUT, "--set", "arena_size=[170,170]"])
+        main([*without_set(ROLLOUT, "arena_size=[20,20]"), "--set", "arena_size=[170,170]"])
     except Exception as err:
         pytest.fail(f"{type(err).__name__}: {err}"[:400])
 
