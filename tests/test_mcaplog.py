@@ -523,6 +523,17 @@ EP2: dict = {}
         ),
         ({"message": _metrics_edit(1, _mask_edit(4))}, ["episode 1, t=4: /metrics pursuer_0.mask"]),
         (
+            {"message": _metrics_edit(1, lambda t, d: [] if t == 0 else [d])},
+            [
+                "episode 1, t=0: /metrics frames (each step from t = 0 once, in order): "
+                "logged t = 1 first, expected t = 0"
+            ],
+        ),
+        (
+            {"message": _metrics_edit(1, lambda t, d: [])},
+            ["episode 1, t=0: /metrics frames: logged none, expected t = 0 onwards"],
+        ),
+        (
             {"metadata": _episode_meta(2, outcome="timeout")},
             ["episode 2: metadata outcome: logged timeout, re-simulated captured_all"],
         ),
@@ -546,6 +557,8 @@ EP2: dict = {}
         "duplicate",
         "gap",
         "mask",
+        "first-frame",
+        "no-frames",
         "outcome",
         "steps",
         "end-time",

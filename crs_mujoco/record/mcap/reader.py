@@ -122,7 +122,7 @@ def _trace_from_metrics(entry: dict, messages: list[dict]) -> EpisodeTrace:
             evader_captured=np.array([a["captured"] for a in e], dtype=bool),
             age=_ages(p, evaders),
         )
-        if frame.t > 0:
+        if frame.t > 0 and trace.frames:  # (a first frame past t = 0: verify says so)
             prev = trace.frames[-1]
             trace.steps.append(
                 Step(

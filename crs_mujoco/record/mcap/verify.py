@@ -183,6 +183,8 @@ def _verify_episode(i: int, contents: LogContents, env, found: _Found) -> tuple[
     recorder = EpisodeRecorder(lambda b, ep: True)
     recorder.start(env)
     replayed = recorder.open[0]
+    if n == 0:  # no frame t = 0: nothing to replay from
+        return replayed, False
     if env.obstacles(0) != trace.obstacles:
         found(Divergence(i, 0, "obstacles", trace.obstacles, env.obstacles(0)))
         return replayed, False
