@@ -191,7 +191,9 @@ def test_a_training_with_nothing_to_save_yet_says_so(tmp_path, capsys, monkeypat
     signal_after(monkeypatch, runs, "Trainer", 1, signal.SIGTERM)
     status, said = stopped(argv_of(out), capsys)
     assert status == 143 and len(said) == 1, said
-    assert said[0].startswith("interrupted by SIGTERM: nothing to resume; run it again: "), said
+    assert said[0].startswith(
+        "interrupted by SIGTERM: nothing more saved; to go on, run it again: "
+    ), said
 
 
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
@@ -204,7 +206,7 @@ def test_eval_and_rollout_stop_with_one_line(signum, whole, tmp_path, capsys, mo
     signal_after(monkeypatch, Trainer, "advance", 5, signum)
     status, said = stopped(["eval", "--run", str(run), "--quiet"], capsys)
     assert status == STATUS[signum] and len(said) == 1, said
-    assert "nothing to resume" in said[0], said
+    assert "nothing more saved" in said[0], said
     signal_after(monkeypatch, rollout, "play", 1, signum)
     status, said = stopped(["rollout", "--episodes", "2", "--quiet"], capsys)
     assert status == STATUS[signum] and len(said) == 1, said

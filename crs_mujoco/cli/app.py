@@ -66,7 +66,7 @@ def interrupted_line(signal_name: str, saved: str | None, argv: list[str]) -> st
 
     again = shlex.join(["crs-mujoco", *map(str, argv)])
     if saved is None:
-        return f"interrupted by {signal_name}: nothing to resume; run it again: {again}"
+        return f"interrupted by {signal_name}: nothing more saved; to go on, run it again: {again}"
     return f"interrupted by {signal_name}: checkpoint written to {saved}; resume with: {again}"
 
 
