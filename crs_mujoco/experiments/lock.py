@@ -94,7 +94,7 @@ def _gate(folder: Path, create: bool = True) -> Iterator[None]:
 
 
 def _busy(folder: Path, holder: dict, command: str, shared: bool) -> FolderBusy:
-    who = f"crs-mujoco {holder.get('command', 'another command')}"
+    who = f"crs-mujoco {holder['command']}" if "command" in holder else "another command"
     where = ", ".join(
         part
         for part in (
@@ -105,8 +105,9 @@ def _busy(folder: Path, holder: dict, command: str, shared: bool) -> FolderBusy:
         if part
     )
     what = " of another grid" if shared and holder.get("command") == command else ""
+    where = f" ({where})" if where else ""
     return FolderBusy(
-        f"{folder} is in use by {who}{what} ({where}): {command} would mix its files "
+        f"{folder} is in use by {who}{what}{where}: {command} would mix its files "
         "with that command's; wait for it to end, or choose another --out"
     )
 
