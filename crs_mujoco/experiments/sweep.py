@@ -73,8 +73,9 @@ def train_chunk(
     (`learn.crossplay`); `on_row(row)` for each run at the end.
 
     Returns the env steps taken (cross-play games included). With `checkpoint`, the
-    Trainer is saved there every `checkpoint_minutes` and resumed from it when it holds
-    this chunk.
+    Trainer is saved there every `checkpoint_minutes`, and after the lockstep in flight
+    when SIGINT or SIGTERM stops the sweep (`interrupts`: then Interrupted is raised),
+    and resumed from it when it holds this chunk.
     """
     from crs_mujoco.learn.crossplay import crossplay_records
     from crs_mujoco.learn.trainer import Trainer
