@@ -88,11 +88,14 @@ def snapshot_types() -> dict[str, type]:
 def _legacy_globals() -> list:
     """`torch.serialization.safe_globals` for files that pickled numpy and the snapshot
     types directly (see the module docstring)."""
-    from numpy._core import multiarray
+    try:
+        from numpy._core import multiarray
+    except ImportError:  # numpy 1
+        from numpy.core import multiarray
 
     names: list = [np.ndarray, np.dtype]
-    for fn in (multiarray._reconstruct, multiarray.scalar):
-        names += [fn, (fn, f"numpy.core.multiarray.{fn.__name__}")]
+    for fn in (multiarray._reconstruct, multiarray.scalar):  # under numpy 1's and 2's names
+        names += [(fn, f"numpy.{core}.multiarray.{fn.__name__}") for core in ("core", "_core")]
     for code in "?bBhHiIlLqQefdgFDGO":
         names.append(type(np.dtype(code)))
     for cls in snapshot_types().values():
