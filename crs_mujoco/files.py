@@ -316,7 +316,7 @@ def refuse_foreign_folder(out: Path, command: str) -> None:
     for maker, (kind, markers) in FOLDER_KINDS.items():
         held = [name for name in markers if (out / name).is_file()]
         if held and maker != command:
-            how = "python -m analysis" if maker == "analysis" else f"crs-mujoco {maker}"
+            how = f"crs-mujoco {maker}"
             raise ValueError(
                 f"--out {out} holds {kind} ({held[0]}, written by {how}): {command} would "
                 "mix its results with that folder's or overwrite them; choose another --out"

@@ -8,6 +8,7 @@
 | `sweep`   | train and test every cell of an experiment grid                     | `cli.sweep`  |
 | `replay`  | summarise, verify (re-simulate) or render MCAP episode logs          | `cli.media`  |
 | `render`  | play a trained run's test episodes into an mp4                       | `cli.media`  |
+| `analyze` | results table, verdicts and figures of sweep rows                   | `cli.analyze`|
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ import signal
 import sys
 from pathlib import Path
 
-from crs_mujoco.cli import media, runs, sweep
+from crs_mujoco.cli import analyze, media, runs, sweep
 
 
 def _version() -> str:
@@ -36,6 +37,7 @@ def build_parser() -> argparse.ArgumentParser:
     runs.add_parsers(sub)
     sweep.add_parser(sub)
     media.add_parsers(sub)
+    analyze.add_parser(sub)
     return parser
 
 

@@ -16,8 +16,13 @@ def serve() -> None:
     large`: the training process raises it as the OSError it is) or ("error", text).
     """
     import pickle
+    import signal
     import traceback
 
+    # Ctrl-C reaches the whole process group: the training process handles it (ends the
+    # lockstep, checkpoints) and closes this writer's input, which ends it cleanly.
+    for name in ("SIGINT", "SIGTERM"):
+        signal.signal(getattr(signal, name), signal.SIG_IGN)
     inbox, outbox = sys.stdin.buffer, sys.stdout.buffer
     sys.stdout = sys.stderr  # anything printed must not corrupt the result stream
     while True:
