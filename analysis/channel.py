@@ -22,15 +22,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .verdicts import (
-    _at,
-    _curves,
-    _panel,
-    interval,
-    monotone_decrease,
-    summarize_claim,
-    verdict_of,
-)
+from .panels import curve_at, curves_of, panel_entry
+from .stats import interval, summarize_claim, verdict_of
+from .verdicts import monotone_decrease
 
 CHANNEL_CLAIMS = {
     "loss_monotone": "success falls as packet loss grows (tau = 5, nothing kept)",
@@ -68,7 +62,7 @@ def _against_reference(curves: dict, is_reference, names, label, better: int) ->
                 continue
             ci = interval(reps[:, j] - reps[:, ref])
             panels.append(
-                _panel(
+                panel_entry(
                     key,
                     **{
                         names[0]: label(value, x[ref]),
@@ -87,47 +81,45 @@ def channel_verdicts(pts) -> dict:
     """The channel's claims found among the points (an experiment not run gives none)."""
     out: dict[str, dict] = {}
     for experiment, name in (("loss", "loss_monotone"), ("loss_stale", "loss_stale_monotone")):
-        curves = _curves(pts, experiment)
-        panels = [_panel(k, **monotone_decrease(*v)) for k, v in curves.items() if len(v[0]) >= 3]
+        curves = curves_of(pts, experiment)
+        panels = [
+            panel_entry(k, **monotone_decrease(*v)) for k, v in curves.items() if len(v[0]) >= 3
+        ]
         if panels:
-            out[name] = summarize_claim(name, panels, text=CHANNEL_CLAIMS[name])
-    plain, kept = _curves(pts, "loss"), _curves(pts, "loss_stale")
+            out[name] = summarize_claim(CHANNEL_CLAIMS[name], panels)
+    plain, kept = curves_of(pts, "loss"), curves_of(pts, "loss_stale")
     panels = []
     for key in sorted(set(plain) & set(kept)):
         common = [x for x in plain[key][0] if x in set(kept[key][0])]
         if not common:
             continue
-        diff, ci = _difference(_at(kept[key], common), _at(plain[key], common))
+        diff, ci = _difference(curve_at(kept[key], common), curve_at(plain[key], common))
         verdict = verdict_of(ci, 1)
         panels.append(
-            _panel(key, packet_loss=common, difference=diff, difference_ci95=ci, verdict=verdict)
+            panel_entry(
+                key, packet_loss=common, difference=diff, difference_ci95=ci, verdict=verdict
+            )
         )
     if panels:
-        out["stale_helps"] = summarize_claim(
-            "stale_helps", panels, text=CHANNEL_CLAIMS["stale_helps"]
-        )
+        out["stale_helps"] = summarize_claim(CHANNEL_CLAIMS["stale_helps"], panels)
     panels = _against_reference(
-        _curves(pts, "jitter"),
+        curves_of(pts, "jitter"),
         is_reference=lambda x: x == "fixed",
         names=("delay", "success_fixed", "success_jitter"),
         label=lambda x, ref: f"{x} - {ref}",
         better=-1,  # the claim: jitter lowers success
     )
     if panels:
-        out["jitter_hurts"] = summarize_claim(
-            "jitter_hurts", panels, text=CHANNEL_CLAIMS["jitter_hurts"]
-        )
+        out["jitter_hurts"] = summarize_claim(CHANNEL_CLAIMS["jitter_hurts"], panels)
     panels = _against_reference(
-        _curves(pts, "mixed_team"),
+        curves_of(pts, "mixed_team"),
         is_reference=lambda x: not isinstance(x, str),  # one rd for every pursuer
         names=("rd", "success_uniform", "success_mixed"),
         label=lambda x, ref: f"{x} against {ref:g}",
         better=1,  # the claim: the mixed team raises success
     )
     if panels:
-        out["mixed_team_better"] = summarize_claim(
-            "mixed_team_better", panels, text=CHANNEL_CLAIMS["mixed_team_better"]
-        )
+        out["mixed_team_better"] = summarize_claim(CHANNEL_CLAIMS["mixed_team_better"], panels)
     return out
 
 

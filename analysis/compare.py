@@ -18,8 +18,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .aggregate import BOOTSTRAP, bootstrap, load_rows, points
-from .verdicts import _at, _curves, interval, sign_of, slope
+from .aggregate import BOOTSTRAP, bootstrap, points
+from .panels import curve_at, curves_of
+from .rows import load_rows
+from .stats import interval, sign_of, slope
 
 
 def compare(
@@ -35,7 +37,7 @@ def compare(
                 f"{[str(s) for s in sources]}: no point of the experiment {experiment!r}"
             )
         bootstrap(pts, replicates, seed)
-        sides.append(_curves(pts, experiment))
+        sides.append(curves_of(pts, experiment))
     out = []
     first = {(k[1], k[2]): (k[0], v) for k, v in sides[0].items()}
     for key, curve_b in sorted(sides[1].items()):
@@ -46,7 +48,7 @@ def compare(
         xs = [x for x in curve_a[0] if x in set(curve_b[0])]
         if len(xs) < 2:
             continue
-        ca, cb = _at(curve_a, xs), _at(curve_b, xs)
+        ca, cb = curve_at(curve_a, xs), curve_at(curve_b, xs)
         sa = float(slope(xs, np.asarray(ca[1])[None])[0])
         sb = float(slope(xs, np.asarray(cb[1])[None])[0])
         ci = interval(slope(xs, cb[2]) - slope(xs, ca[2]))

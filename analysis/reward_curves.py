@@ -42,7 +42,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from .verdicts import CONTRADICTED, INCONCLUSIVE, SUPPORTED, summarize_claim, t_interval
+from .stats import CONTRADICTED, INCONCLUSIVE, SUPPORTED, summarize_claim, t_interval
 
 BLOCKS = 10
 """Blocks a training curve is cut into (100 episodes each at the paper's protocol)."""
@@ -188,7 +188,7 @@ def _panel(p, **stats) -> dict:
 
 
 def _claim(name: str, panels: list[dict]) -> dict:
-    return summarize_claim(name, panels, text=CLAIMS[name])
+    return summarize_claim(CLAIMS[name], panels)
 
 
 def reward_verdicts(pts) -> dict:

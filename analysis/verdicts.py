@@ -51,6 +51,11 @@ correction for the many panels is made: each panel's interval is a 95% interval.
 
 The baselines comparison (not a claim of the paper) reports, per setting and scenario,
 CRS-DQN's success minus each baseline's with its interval.
+
+Here also: which claims each experiment's points feed and why an experiment got no
+judged panel (`not_judged`). The statistics and the summing of panels are in
+`analysis/stats.py`, the points grouped by panel in `analysis/panels.py`, and
+verdicts.md is written by `analysis/verdicts_md.py`.
 """
 
 from __future__ import annotations
@@ -62,8 +67,21 @@ from collections.abc import Sequence
 import numpy as np
 
 from .experiments import EXPERIMENTS, x_key
+from .panels import by_panel, curve_at, curves_of, every_panel, panel_entry, seed_curves_of
+from .reward_curves import BLOCKS, MIN_R0_VALUES
+from .stats import (
+    CONTRADICTED,
+    INCONCLUSIVE,
+    SUPPORTED,
+    interval,
+    sign_of,
+    slope,
+    spearman,
+    summarize_claim,
+    t_interval,
+    verdict_of,
+)
 
-SUPPORTED, CONTRADICTED, INCONCLUSIVE, MIXED = "supported", "contradicted", "inconclusive", "mixed"
 CLAIMS = {
     "delay_monotone": "success falls monotonically as tau grows (Figs. 9-10)",
     "pursuers_soften_delay": "more pursuers soften the effect of delay (Figs. 9-10)",
@@ -75,77 +93,6 @@ CLAIMS = {
     "(Figs. 11-12)",
     "ratio_up_down_up": "success against rc / rd shows increase, decrease, increase (Figs. 13-14)",
 }
-# what a claim's table holds where it is not what its name suggests (the steps claims
-# are judged on minus the mean steps); printed under the claim's heading in verdicts.md
-_STEPS_RHO = (
-    "rho is Spearman's of tau and *minus* the mean steps (fewer steps is better): "
-    "below 0, the steps rise with tau."
-)
-TABLE_NOTES = {
-    "pursuers_soften_delay": "difference: success per step of tau of the largest team minus "
-    "the smallest's (slope_large - slope_small); slopes and lowest: every team's slope and "
-    "lowest success, smallest team first; next_team: each team's slope minus the next smaller "
-    "team's, 'floor' where the shallower of the two curves falls to 0.1 or below (no sign: "
-    "rule 2); floored: the same for the largest-minus-smallest difference.",
-    "delay_steps_rise": _STEPS_RHO,
-    "delay_steps_rise_pooled": _STEPS_RHO,
-    "radius_steps_valley": "values are *minus* the mean steps at each radius (fewer steps "
-    "is better), so the steps' interior valley is an interior peak of these values.",
-}
-
-
-# -- statistics on (B, n) replicate matrices ------------------------------------------
-def ranks(y: np.ndarray) -> np.ndarray:
-    """Ranks along the last axis, ties getting their average rank (1-based).
-
-    rank_i = #{j: y_j < y_i} + (#{j: y_j == y_i} + 1) / 2, by broadcasting (curves are short).
-    """
-    y = np.asarray(y, dtype=np.float64)
-    less = (y[..., :, None] > y[..., None, :]).sum(-1)
-    equal = (y[..., :, None] == y[..., None, :]).sum(-1)
-    return less + (equal + 1) / 2.0
-
-
-def spearman(x: Sequence[float], y: np.ndarray) -> np.ndarray:
-    """Spearman's rho of x (n,) with each row of y (..., n); nan where y is constant."""
-    rx = ranks(np.asarray(x, dtype=np.float64))
-    ry = ranks(y)
-    rx = rx - rx.mean()
-    ry = ry - ry.mean(-1, keepdims=True)
-    denom = np.sqrt((rx * rx).sum() * (ry * ry).sum(-1))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return np.where(denom > 0, (ry * rx).sum(-1) / np.where(denom > 0, denom, 1), np.nan)
-
-
-def slope(x: Sequence[float], y: np.ndarray) -> np.ndarray:
-    """Least-squares slope of each row of y (..., n) on x (n,)."""
-    x = np.asarray(x, dtype=np.float64)
-    xc = x - x.mean()
-    return ((y - y.mean(-1, keepdims=True)) * xc).sum(-1) / (xc * xc).sum()
-
-
-def interval(reps: np.ndarray) -> list[float]:
-    reps = np.asarray(reps, dtype=np.float64)
-    reps = reps[np.isfinite(reps)]
-    if len(reps) == 0:
-        return [float("nan"), float("nan")]
-    return [float(v) for v in np.percentile(reps, [2.5, 97.5])]
-
-
-def sign_of(ci: Sequence[float]) -> int:
-    """+1 if the interval lies above 0, -1 below, 0 when it contains 0 (or is undefined)."""
-    lo, hi = ci
-    if lo > 0:
-        return 1
-    if hi < 0:
-        return -1
-    return 0
-
-
-def verdict_of(ci: Sequence[float], side: int) -> str:
-    """SUPPORTED where the interval lies on the claim's `side` of 0 (+1 above, -1
-    below), CONTRADICTED where it lies on the other, INCONCLUSIVE where it holds 0."""
-    return {side: SUPPORTED, -side: CONTRADICTED, 0: INCONCLUSIVE}[sign_of(ci)]
 
 
 # -- the four claims on one panel -----------------------------------------------------
@@ -157,16 +104,6 @@ def monotone_decrease(x: Sequence[float], est: np.ndarray, reps: np.ndarray) -> 
     ci = interval(rho_reps)
     verdict = verdict_of(ci, -1)
     return {"rho": rho, "rho_ci95": ci, "verdict": verdict}
-
-
-def _at(curve: tuple, xs: Sequence) -> tuple:
-    """A curve (x, est (n,), reps (B, n)) at the x values `xs` only (itself when it has
-    exactly those: a copy would sum its replicates in another order)."""
-    x, est, reps = curve
-    if list(x) == list(xs):
-        return curve
-    idx = [list(x).index(v) for v in xs]
-    return list(xs), np.asarray(est)[idx], np.asarray(reps)[:, idx]
 
 
 FLOOR = 0.1
@@ -271,102 +208,8 @@ def up_down_up(x: Sequence[float], est: np.ndarray, reps: np.ndarray) -> dict:
 
 
 # -- claims over the panels -----------------------------------------------------------
-def combine(verdicts: Sequence[str]) -> str:
-    n = len(verdicts)
-    if n == 0:
-        return INCONCLUSIVE
-    sup, con = verdicts.count(SUPPORTED), verdicts.count(CONTRADICTED)
-    if sup * 2 >= n and con == 0:
-        return SUPPORTED
-    if con * 2 >= n and sup == 0:
-        return CONTRADICTED
-    if sup and con:
-        return MIXED
-    return INCONCLUSIVE
-
-
-def _panels(pts, experiment: str) -> list[tuple[tuple, list]]:
-    """The experiment's points by panel (setting, scenario, team), panels sorted, each
-    panel's points sorted by x."""
-    groups: dict[tuple, list] = {}
-    for p in pts:
-        if p.experiment == experiment:
-            groups.setdefault((p.setting, p.scenario, p.team), []).append(p)
-    return [(key, sorted(items, key=lambda p: x_key(p.x))) for key, items in sorted(groups.items())]
-
-
-def _curves(pts, experiment: str, metric: str = "success"):
-    """{(setting, scenario, team): (x sorted, est (n,), reps (B, n))} for an experiment;
-    metric 'success', or 'neg_steps' (minus the mean steps: fewer steps is better)."""
-    out = {}
-    for key, items in _panels(pts, experiment):
-        x = [p.x for p in items]
-        if metric == "success":
-            est = np.array([p.success for p in items])
-            reps = np.stack([p.success_reps for p in items], axis=1)
-        else:
-            est = -np.array([p.steps for p in items])
-            reps = -np.stack([p.steps_reps for p in items], axis=1)
-        out[key] = (x, est, reps)
-    return out
-
-
-def _seed_curves(pts, experiment: str, metric: str = "success") -> dict:
-    """{(setting, scenario, team): (x sorted, {seed: (n,) values of that seed's runs})},
-    for the seeds every point of the panel has."""
-    out = {}
-    for key, items in _panels(pts, experiment):
-        seeds = set.intersection(*(set(p.seeds) for p in items))
-        per_seed = {}
-        for seed in sorted(seeds):
-            rows = [next(r for r in p.rows if r["seed"] == seed) for p in items]
-            if metric == "success":
-                per_seed[seed] = np.array([r["test"]["success_rate"] for r in rows])
-            else:
-                per_seed[seed] = -np.array([r["test"]["mean_steps"] for r in rows])
-        out[key] = ([p.x for p in items], per_seed)
-    return out
-
-
-def t_interval(values: Sequence[float]) -> list[float] | None:
-    """The 95% t interval of the mean of `values` (None for fewer than 2)."""
-    from scipy import stats
-
-    v = np.asarray(values, dtype=np.float64)
-    if len(v) < 2:
-        return None
-    half = stats.t.ppf(0.975, len(v) - 1) * v.std(ddof=1) / np.sqrt(len(v))
-    return [float(v.mean() - half), float(v.mean() + half)]
-
-
-def _panel(key, **stats) -> dict:
-    setting, scenario, team = key
-    return {"setting": setting, "scenario": scenario, "team": f"{team[0]}P/{team[1]}E", **stats}
-
-
-def summarize_claim(
-    name: str, panels: list[dict], extra: dict | None = None, text: str | None = None
-) -> dict:
-    """A claim's panels with its verdict per setting (the rule at the top); `text`: the
-    claim's statement, where it is not one of `CLAIMS`."""
-    settings = sorted({p["setting"] for p in panels})
-    per_setting = {
-        s: {
-            "verdict": combine([p["verdict"] for p in panels if p["setting"] == s]),
-            "panels": len([p for p in panels if p["setting"] == s]),
-            "counts": {
-                v: sum(1 for p in panels if p["setting"] == s and p["verdict"] == v)
-                for v in (SUPPORTED, CONTRADICTED, INCONCLUSIVE)
-            },
-        }
-        for s in settings
-    }
-    return {
-        "claim": text or CLAIMS[name],
-        "per_setting": per_setting,
-        "panels": panels,
-        **(extra or {}),
-    }
+def _claim(name: str, panels: list[dict]) -> dict:
+    return summarize_claim(CLAIMS[name], panels)
 
 
 def _at_least_three(curves: dict) -> dict:
@@ -375,7 +218,7 @@ def _at_least_three(curves: dict) -> dict:
 
 def pooled_rho(curves: dict, seed_curves: dict | None = None) -> list[dict]:
     """Rule 1 on the mean of the panels' rho, one 'panel' per setting (all its teams and
-    scenarios); a constant panel counts as rho = 0. With `seed_curves` (`_seed_curves`),
+    scenarios); a constant panel counts as rho = 0. With `seed_curves` (`seed_curves_of`),
     also the pooled rho of each seed and the t interval of their mean."""
     out = []
     for setting in sorted({k[0] for k in curves}):
@@ -427,12 +270,12 @@ def all_verdicts(pts) -> dict:
     out: dict[str, dict] = {}
     # a panel of fewer than 3 tau values (cells another grid shares, while a grid still
     # runs) has no trend to judge, as a radius panel of fewer than 3 radii
-    delay = _at_least_three(_curves(pts, "delay"))
+    delay = _at_least_three(curves_of(pts, "delay"))
     if delay:
-        panels = [_panel(k, **monotone_decrease(*v)) for k, v in delay.items()]
-        out["delay_monotone"] = summarize_claim("delay_monotone", panels)
-        out["delay_monotone_pooled"] = summarize_claim(
-            "delay_monotone_pooled", pooled_rho(delay, _seed_curves(pts, "delay"))
+        panels = [panel_entry(k, **monotone_decrease(*v)) for k, v in delay.items()]
+        out["delay_monotone"] = _claim("delay_monotone", panels)
+        out["delay_monotone_pooled"] = _claim(
+            "delay_monotone_pooled", pooled_rho(delay, seed_curves_of(pts, "delay"))
         )
 
         soft = []
@@ -445,7 +288,7 @@ def all_verdicts(pts) -> dict:
             common = [x for x in curves[0][0] if all(x in set(c[0]) for c in curves[1:])]
             if len(common) < 2:
                 continue
-            stats = softening(common, [_at(curve, common)[1:] for curve in curves])
+            stats = softening(common, [curve_at(curve, common)[1:] for curve in curves])
             soft.append(
                 {
                     "setting": setting,
@@ -456,25 +299,25 @@ def all_verdicts(pts) -> dict:
                 }
             )
         if soft:
-            out["pursuers_soften_delay"] = summarize_claim("pursuers_soften_delay", soft)
-        steps = _at_least_three(_curves(pts, "delay", "neg_steps"))
-        panels = [_panel(k, **monotone_decrease(*v)) for k, v in steps.items()]
-        out["delay_steps_rise"] = summarize_claim("delay_steps_rise", panels)
-        out["delay_steps_rise_pooled"] = summarize_claim(
+            out["pursuers_soften_delay"] = _claim("pursuers_soften_delay", soft)
+        steps = _at_least_three(curves_of(pts, "delay", "neg_steps"))
+        panels = [panel_entry(k, **monotone_decrease(*v)) for k, v in steps.items()]
+        out["delay_steps_rise"] = _claim("delay_steps_rise", panels)
+        out["delay_steps_rise_pooled"] = _claim(
             "delay_steps_rise_pooled",
-            pooled_rho(steps, _seed_curves(pts, "delay", "neg_steps")),
+            pooled_rho(steps, seed_curves_of(pts, "delay", "neg_steps")),
         )
-    radius = _curves(pts, "radius")
+    radius = curves_of(pts, "radius")
     if radius:
-        panels = [_panel(k, **interior_peak(*v)) for k, v in radius.items() if len(v[0]) >= 3]
-        out["radius_interior_peak"] = summarize_claim("radius_interior_peak", panels)
-        steps = _curves(pts, "radius", "neg_steps")
-        panels = [_panel(k, **interior_peak(*v)) for k, v in steps.items() if len(v[0]) >= 3]
-        out["radius_steps_valley"] = summarize_claim("radius_steps_valley", panels)
-    ratio = _curves(pts, "ratio")
+        panels = [panel_entry(k, **interior_peak(*v)) for k, v in radius.items() if len(v[0]) >= 3]
+        out["radius_interior_peak"] = _claim("radius_interior_peak", panels)
+        steps = curves_of(pts, "radius", "neg_steps")
+        panels = [panel_entry(k, **interior_peak(*v)) for k, v in steps.items() if len(v[0]) >= 3]
+        out["radius_steps_valley"] = _claim("radius_steps_valley", panels)
+    ratio = curves_of(pts, "ratio")
     if ratio:
-        panels = [_panel(k, **up_down_up(*v)) for k, v in ratio.items() if len(v[0]) >= 4]
-        out["ratio_up_down_up"] = summarize_claim("ratio_up_down_up", panels)
+        panels = [panel_entry(k, **up_down_up(*v)) for k, v in ratio.items() if len(v[0]) >= 4]
+        out["ratio_up_down_up"] = _claim("ratio_up_down_up", panels)
     base = baselines(pts)
     if base:
         out["baselines"] = base
@@ -487,6 +330,8 @@ def all_verdicts(pts) -> dict:
 REPORTS = ("baselines", "crossplay")
 """Entries of the verdicts that are comparisons, not claims of the paper (no per-setting
 verdict)."""
+
+
 CROSSPLAY_PAIRS = {
     "pursuers": (
         "rule-vs-learned",
@@ -512,7 +357,7 @@ def crossplay_comparison(pts) -> dict | None:
     delay curves, and the baselines vary the pursuers' policy themselves."""
     rows = []
     curves = [p for p in pts if p.experiment not in ("effectiveness", "baselines")]
-    for (setting, scenario, team), items in _panels_of_all(curves):
+    for (setting, scenario, team), items in every_panel(curves):
         experiment = items[0].experiment
         entry = {
             "experiment": experiment,
@@ -564,6 +409,8 @@ EXPERIMENT_CLAIMS = {
 }
 """The verdict entries each experiment's points feed (rules here, in
 `analysis/reward_curves.py` and in `analysis/channel.py`)."""
+
+
 MIN_X = {"delay": 3, "radius": 3, "ratio": 4, "loss": 3, "loss_stale": 3}
 """The x values a panel needs to be judged (a trend, a peak, up-down-up)."""
 
@@ -571,15 +418,13 @@ MIN_X = {"delay": 3, "radius": 3, "ratio": 4, "loss": 3, "loss_stale": 3}
 def not_judged(pts, claims: dict) -> list[str]:
     """Why an experiment whose points are in `pts` got no judged panel in `claims`: one
     line per such experiment (none when every experiment was judged)."""
-    from .reward_curves import BLOCKS, MIN_R0_VALUES
-
     out = []
     for experiment in sorted({p.experiment for p in pts}):
         names = EXPERIMENT_CLAIMS.get(experiment, ())
         if any(claims.get(n, {}).get("panels") or claims.get(n, {}).get("rows") for n in names):
             continue
         items = [p for p in pts if p.experiment == experiment]
-        panels = _panels(items, experiment)
+        panels = by_panel(items, experiment)
         axis = EXPERIMENTS.get(experiment, {}).get("x") or "x"
         values = sorted({len(ps) for _, ps in panels})
         if experiment in ("effectiveness", "r0"):
@@ -613,14 +458,6 @@ def not_judged(pts, claims: dict) -> list[str]:
     return out
 
 
-def _panels_of_all(pts) -> list[tuple[tuple, list]]:
-    """`_panels` of every experiment with points, in experiment order."""
-    out = []
-    for experiment in sorted({p.experiment for p in pts}):
-        out += _panels(pts, experiment)
-    return out
-
-
 def baselines(pts) -> dict | None:
     """CRS-DQN's success minus each pursuer baseline's, per setting and scenario."""
     items = [p for p in pts if p.experiment == "baselines"]
@@ -649,159 +486,3 @@ def baselines(pts) -> dict | None:
                 ]
             rows.append(row)
     return {"claim": "what the learning adds at the default configuration", "rows": rows}
-
-
-# -- reports --------------------------------------------------------------------------
-def _ci(ci) -> str:
-    return f"[{ci[0]:.3f}, {ci[1]:.3f}]"
-
-
-def _next_team(items: list[dict]) -> str:
-    return "; ".join(
-        f"{d['difference']:+.3f} {_ci(d['difference_ci95'])}" + (" floor" if d["floored"] else "")
-        for d in items
-    )
-
-
-_CELL_FORMATS = {
-    "slopes": lambda v: ", ".join(f"{s:+.3f}" for s in v),
-    "lowest": lambda v: ", ".join(f"{s:.2f}" for s in v),
-    "next_team": _next_team,
-    "floored": lambda v: "yes" if v else "no",
-}
-"""How verdicts.md writes the panel statistics that are lists or flags."""
-
-
-def short_lines(claims: dict) -> list[str]:
-    lines = []
-    for name, c in claims.items():
-        if name in REPORTS:
-            continue
-        for setting, s in c["per_setting"].items():
-            counts = ", ".join(f"{k} {v}" for k, v in s["counts"].items())
-            lines.append(f"{name:<24}{setting:<17} {s['verdict']:<13} ({counts})")
-    return lines
-
-
-def markdown(claims: dict, meta: dict) -> str:
-    lines = ["# Verdicts", ""]
-    lines.append(
-        f"{meta['rows']} result rows; bootstrap of {meta['bootstrap_replicates']} replicates "
-        f"(seed {meta['bootstrap_seed']}); rules in `analysis/verdicts.py`."
-    )
-    lines += ["", "| claim | setting | verdict | panels: supported / contradicted / inconclusive |"]
-    lines.append("|---|---|---|---|")
-    for name, c in claims.items():
-        if name in REPORTS:
-            continue
-        for setting, s in c["per_setting"].items():
-            k = s["counts"]
-            lines.append(
-                f"| {c['claim']} | {setting} | **{s['verdict']}** | "
-                f"{k[SUPPORTED]} / {k[CONTRADICTED]} / {k[INCONCLUSIVE]} |"
-            )
-    reasons = meta.get("not_judged", [])
-    if not any(name not in REPORTS for name in claims):
-        lines += [
-            "",
-            "No verdict: no claim has a panel in these rows"
-            + (": " + "; ".join(reasons) + "." if reasons else "."),
-        ]
-    elif reasons:
-        lines += ["", "Not judged: " + "; ".join(reasons) + "."]
-    for name, c in claims.items():
-        if name in REPORTS:
-            continue
-        lines += ["", f"## {c['claim']}", ""]
-        panels = c["panels"]
-        if not panels:
-            lines.append(
-                "No panel: the rows hold none of this claim's experiment"
-                + (
-                    ", or its panels do not share their x values yet (a grid still running)."
-                    if name.endswith("_pooled")
-                    else "."
-                )
-            )
-            continue
-        if name in TABLE_NOTES:
-            lines += [TABLE_NOTES[name], ""]
-        stat_keys = [k for k in panels[0] if k not in ("setting", "scenario", "team", "verdict")]
-        lines.append("| setting | scenario | team | " + " | ".join(stat_keys) + " | verdict |")
-        lines.append("|---" * (4 + len(stat_keys)) + "|")
-        for p in panels:
-            cells = []
-            for k in stat_keys:
-                v = p[k]
-                if k in _CELL_FORMATS:
-                    cells.append(_CELL_FORMATS[k](v))
-                elif k == "seed_means":
-                    per = ", ".join(f"{r:+.2f}" for r in v["rho"])
-                    ci = "-" if v["rho_ci95"] is None else _ci(v["rho_ci95"])
-                    cells.append(f"per seed {per}; t interval {ci}: {v['verdict']}")
-                elif isinstance(v, float):
-                    cells.append(f"{v:.3f}")
-                elif isinstance(v, list) and len(v) == 2 and all(isinstance(u, float) for u in v):
-                    cells.append(_ci(v))
-                else:
-                    cells.append(str(v))
-            lines.append(
-                f"| {p['setting']} | {p['scenario']} | {p['team']} | "
-                + " | ".join(cells)
-                + f" | {p['verdict']} |"
-            )
-    if "baselines" in claims:
-        lines += ["", "## Baselines at the default configuration", ""]
-        lines.append(
-            "| setting | scenario | pursuers | seeds | success [95% CI] | mean steps | "
-            "CRS-DQN minus this [95% CI] |"
-        )
-        lines.append("|---|---:|---|---:|---:|---:|---:|")
-        for r in claims["baselines"]["rows"]:
-            diff = (
-                f"{r['crs_dqn_minus_this']:+.3f} {_ci(r['crs_dqn_minus_this_ci95'])} "
-                f"({r['crs_dqn_is']})"
-                if "crs_dqn_minus_this" in r
-                else "-"
-            )
-            lines.append(
-                f"| {r['setting']} | {r['scenario']} | {r['pursuer_policy']} | {r['seeds']} | "
-                f"{r['success']:.3f} {_ci(r['success_ci95'])} | {r['mean_steps']:.1f} | {diff} |"
-            )
-    if "crossplay" in claims:
-        lines += ["", "## What the learning adds over the rule policy (cross-play)", ""]
-        lines.append(
-            "Per panel, the test success (both sides learned) minus a cross-play game's on "
-            "the same runs, the mean over the panel's points with its 95% interval, the "
-            "lowest and highest point, and how many points' own intervals lie below / above "
-            "0. *learned - rule pursuers*: the test minus the rule pursuers' success against "
-            "the learned evader (below 0: the rule pursuers do better). *learned - rule "
-            "evader*: the test minus the learned pursuers' success against the rule evader "
-            "(above 0: the rule evader is harder prey than the learned one)."
-        )
-        lines += [
-            "",
-            "| experiment | setting | scenario | team | learned - rule pursuers [95% CI] "
-            "| range | points below / above 0 | learned - rule evader [95% CI] | range "
-            "| points below / above 0 |",
-            "|---|---|---:|---|---:|---:|---:|---:|---:|---:|",
-        ]
-        for r in claims["crossplay"]["rows"]:
-            cells = []
-            for name in CROSSPLAY_PAIRS:
-                d = r.get(name)
-                if d is None:
-                    cells += ["-", "-", "-"]
-                    continue
-                cells += [
-                    f"{d['mean']:+.3f} {_ci(d['mean_ci95'])}",
-                    f"{d['lowest']:+.3f} to {d['highest']:+.3f}",
-                    f"{d['points_below_0']} / {d['points_above_0']} of {d['points']}",
-                ]
-            lines.append(
-                f"| {r['experiment']} | {r['setting']} | {r['scenario']} | {r['team']} | "
-                + " | ".join(cells)
-                + " |"
-            )
-    lines.append("")
-    return "\n".join(lines)

@@ -6,7 +6,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from analysis import aggregate, channel, verdicts
+from analysis import aggregate, channel, stats, verdicts, verdicts_md
+from analysis.rows import check_row
 
 RNG = np.random.default_rng(0)
 
@@ -70,12 +71,12 @@ TAUS = list(range(1, 11))
 
 # -- statistics -----------------------------------------------------------------------
 def test_ranks_average_ties_and_spearman():
-    assert verdicts.ranks(np.array([3.0, 1.0, 3.0, 2.0])).tolist() == [3.5, 1.0, 3.5, 2.0]
+    assert stats.ranks(np.array([3.0, 1.0, 3.0, 2.0])).tolist() == [3.5, 1.0, 3.5, 2.0]
     x = np.arange(5)
-    assert verdicts.spearman(x, -x[None].astype(float))[0] == pytest.approx(-1.0)
-    assert verdicts.spearman(x, (x**3)[None].astype(float))[0] == pytest.approx(1.0)
-    assert np.isnan(verdicts.spearman(x, np.ones((1, 5)))[0])
-    assert verdicts.slope([0, 1, 2], np.array([[1.0, 3.0, 5.0]]))[0] == pytest.approx(2.0)
+    assert stats.spearman(x, -x[None].astype(float))[0] == pytest.approx(-1.0)
+    assert stats.spearman(x, (x**3)[None].astype(float))[0] == pytest.approx(1.0)
+    assert np.isnan(stats.spearman(x, np.ones((1, 5)))[0])
+    assert stats.slope([0, 1, 2], np.array([[1.0, 3.0, 5.0]]))[0] == pytest.approx(2.0)
 
 
 def test_a_strictly_decreasing_curve_supports_the_delay_claim():
@@ -153,10 +154,10 @@ def test_ratio_increase_decrease_increase(values, verdict):
 
 
 def test_combining_panels():
-    assert verdicts.combine(["supported", "supported", "inconclusive"]) == "supported"
-    assert verdicts.combine(["supported", "contradicted"]) == "mixed"
-    assert verdicts.combine(["contradicted", "inconclusive"]) == "contradicted"
-    assert verdicts.combine(["inconclusive", "inconclusive", "supported"]) == "inconclusive"
+    assert stats.combine(["supported", "supported", "inconclusive"]) == "supported"
+    assert stats.combine(["supported", "contradicted"]) == "mixed"
+    assert stats.combine(["contradicted", "inconclusive"]) == "contradicted"
+    assert stats.combine(["inconclusive", "inconclusive", "supported"]) == "inconclusive"
 
 
 def test_bootstrap_intervals_cover_the_estimate_and_shrink_with_episodes():
@@ -289,7 +290,7 @@ def test_analyze_writes_table_verdicts_and_figures_and_rebuilds_from_its_rows(tm
     text = (out / "verdicts.md").read_text()
     for claim in ("delay_steps_rise", "radius_steps_valley"):
         section = text.split(f"## {verdicts.CLAIMS[claim]}\n")[1].split("\n## ")[0]
-        assert verdicts.TABLE_NOTES[claim] in section
+        assert verdicts_md.TABLE_NOTES[claim] in section
     from analysis import figures
 
     pts = aggregate.points(aggregate.load_rows([out / "rows.jsonl.gz"]))
@@ -402,8 +403,8 @@ def test_a_pooled_verdict_has_an_interval_over_the_seed_means_and_says_when_they
     (panel,) = verdicts.all_verdicts(pts)["delay_monotone_pooled"]["panels"]
     assert panel["seed_means"]["verdict"] == "inconclusive"
     assert panel["intervals_agree"] == (panel["verdict"] == "inconclusive")
-    assert verdicts.t_interval([1.0]) is None
-    lo, hi = verdicts.t_interval([1.0, 2.0, 3.0])
+    assert stats.t_interval([1.0]) is None
+    lo, hi = stats.t_interval([1.0, 2.0, 3.0])
     assert lo == pytest.approx(2 - 4.302652729911275 / np.sqrt(3)) and hi > lo
 
 
@@ -654,7 +655,7 @@ def test_a_row_missing_a_field_or_holding_nan_names_its_file_and_field(tmp_path)
         else:
             where[name] = value
         with pytest.raises(ValueError, match=f"here: {said}"):
-            aggregate.check_row(row, "here")
+            check_row(row, "here")
 
 
 def test_no_interval_of_mean_steps_goes_below_one_step():
@@ -728,10 +729,10 @@ def test_crossplay_games_get_paired_intervals_and_a_comparison_with_the_rule_pur
     assert entry["pursuers"]["mean"] == pytest.approx(-0.2)
     assert entry["pursuers"]["mean_ci95"][1] < 0 and entry["pursuers"]["points_below_0"] == 3
     assert entry["evader"]["mean"] == pytest.approx(0.0) and entry["evader"]["points_below_0"] == 0
-    text = verdicts.markdown(claims, {"rows": 9, "bootstrap_replicates": 500, "bootstrap_seed": 1})
+    text = verdicts_md.markdown(claims, {"rows": 9, "bootstrap_replicates": 500, "bootstrap_seed": 1})
     assert "## What the learning adds over the rule policy (cross-play)" in text
     assert "| delay | walled-halfplane | 1 | 2P/1E | -0.200 [" in text
-    assert not any(line.startswith("crossplay") for line in verdicts.short_lines(claims))
+    assert not any(line.startswith("crossplay") for line in verdicts_md.short_lines(claims))
     # every game of the cross-play figure has its own line style and marker
     from analysis import figures
 

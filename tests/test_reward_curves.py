@@ -6,7 +6,8 @@ import pytest
 
 from analysis import aggregate
 from analysis import reward_curves as rewards
-from analysis.verdicts import CONTRADICTED, INCONCLUSIVE, SUPPORTED
+from analysis.rows import _tag_shared_cells
+from analysis.stats import CONTRADICTED, INCONCLUSIVE, SUPPORTED
 
 EPISODES = 1000
 RNG = np.random.default_rng(7)
@@ -181,7 +182,7 @@ def test_a_delay_row_of_an_effectiveness_cell_counts_in_both_experiments():
             }
         )
     other = dict(rows[0], cell_id="not-a-grid-cell", experiments=["delay"])
-    aggregate._tag_shared_cells([*rows, other])
+    _tag_shared_cells([*rows, other])
     # (the 2P/1E tau = 5 cell is also the radius grid's rd = 20)
     assert rows[0]["experiments"] == ["delay", "effectiveness", "r0", "radius"]
     assert set(rows[0]["axes"]) == {"delay", "effectiveness", "r0", "radius"}
