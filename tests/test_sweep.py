@@ -363,7 +363,7 @@ def test_old_rows_are_read_under_todays_setting_names(tmp_path):
         "setting": "walled",
         "experiments": ["delay"],
         "axes": {"delay": {"setting": "walled", "tau": 3}},
-        # what else the analysis reads of a row (analysis.aggregate.ROW_FIELDS)
+        # what else the analysis reads of a row (analysis.rows.ROW_FIELDS)
         "run": {"env": {"scenario": 1, "n_pursuers": 2, "n_evaders": 1, "max_steps": 150}},
         "test": {"episodes": 10, "success_rate": 0.5, "mean_steps": 40.0, "exit_rate": 0.0},
         "train": {"episodes": 10},
