@@ -23,12 +23,17 @@ machine drifts from minute to minute):
 7. Memory of a fresh subprocess that builds `BatchedPursuit(EnvConfig(tau=10), 1024)`,
    resets it and runs 200 steps (VmRSS and peak VmHWM from /proc/self/status), and the
    same for the physical mode with `random:4` obstacles.
+8. Batches of thousands (`env_scale.py`): 4,096, 16,384 and 65,536 envs of both
+   dynamics (env-steps/s and memory, a subprocess each), and 4,096 envs in one MuJoCo
+   model against models of a bounded size, side by side. `--no-scale` skips it,
+   `--scale-only` runs it alone.
 
 Each timed benchmark is warmed up, then timed over a fixed number of steps; the
 repeats are interleaved (repeat r of every benchmark runs before repeat r + 1 of any),
 and the median is reported. env-steps/s = num_envs * steps / seconds.
 
 Run:  MUJOCO_GL=egl .venv/bin/python benchmarks/env_throughput.py [--quick] [--json PATH]
+      [--no-scale | --scale-only]
 """
 
 import argparse
@@ -43,6 +48,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import env_scale  # noqa: E402
 from bench_common import base_machine_info, emit, fmt_rate, profile_top, set_gl, verdict  # noqa: E402
 from physics_peer import make_vmas  # noqa: E402
 
@@ -498,6 +504,8 @@ def report(report_data: dict[str, Any]) -> str:
         lines.insert(-2, "")
     for t in report_data["targets"]:
         lines.append(f"| {t['target']} | {t['measured']} | {t['result']} |")
+    if report_data.get("scale"):
+        lines += env_scale.report(report_data["scale"])
     if report_data.get("profile"):
         lines += ["", "BatchedPursuit.step at 1024 envs, cProfile top 10 by own time:", "```"]
         lines += [report_data["profile"].rstrip(), "```"]
@@ -541,7 +549,14 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         action="store_true",
         help="only the physical mode, its MuJoCo floors and VMAS (and their memory probe)",
     )
+    p.add_argument("--no-scale", action="store_true", help="skip the batches of thousands")
+    p.add_argument(
+        "--scale-only",
+        action="store_true",
+        help="only the batches of thousands (env_scale.py: sizes and layouts)",
+    )
     p.add_argument("--memory-probe", choices=["grid", *PHYSICAL], help=argparse.SUPPRESS)
+    p.add_argument("--scale-probe", type=env_scale.parse_probe, help=argparse.SUPPRESS)
     return p.parse_args(argv)
 
 
@@ -553,6 +568,23 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
         result = memory_probe(None if args.memory_probe == "grid" else args.memory_probe)
         print(json.dumps(result), flush=True)
         return result
+    if args.scale_probe:
+        result = env_scale.size_probe(*args.scale_probe)
+        print(json.dumps(result), flush=True)
+        return result
+    if args.scale_only:
+        machine = machine_info()
+        data = {"machine": machine, "quick": args.quick}
+        data["scale"] = env_scale.run(os.path.abspath(__file__), args.quick, args.repeats)
+        machine["loadavg_end"] = list(os.getloadavg()) if hasattr(os, "getloadavg") else None
+        head = [
+            "## crs_mujoco batches of thousands",
+            "",
+            f"machine: {machine['cpu_count']} CPUs, {machine['cpu_model']}; load average "
+            f"{machine['loadavg_start']} at start, {machine['loadavg_end']} at end; "
+            f"mujoco {machine['mujoco']}; crs_mujoco at {machine['git']}",
+        ]
+        return emit(data, "\n".join(head + env_scale.report(data["scale"])), args.json)
 
     quick = args.quick
     repeats = args.repeats or (QUICK_REPEATS if quick else FULL_REPEATS)
@@ -632,6 +664,10 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
         print("memory probe, physical mode with obstacles (subprocess) ...", flush=True)
         memory_physical = run_memory_probe("physical_obstacles_1024")
 
+    scale = None
+    if not args.no_scale:
+        scale = env_scale.run(os.path.abspath(__file__), quick, None)
+
     profile = profile_env = None
     if args.profile:
         print("profiling BatchedPursuit.step at 1024 envs ...", flush=True)
@@ -655,6 +691,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
         "profile": profile,
         "profile_pursuit_env": profile_env,
         "main_process_mb": proc_status_mb(),
+        "scale": scale,
     }
     grid_targets = [] if args.physical_only else evaluate(results, memory)
     data["targets"] = grid_targets + evaluate_physical(results, memory_physical)

@@ -178,8 +178,9 @@ def test_the_checker_sees_lazy_imports_and_circles(tmp_path):
 SEAM = {
     "crs_mujoco.sim.grid": "GridDynamics",
     "crs_mujoco.sim.physical": "PhysicalDynamics",
+    "crs_mujoco.sim.dynamics": "Shards",
 }
-"""The implementations of `sim.dynamics.Dynamics`."""
+"""The implementations of `sim.dynamics.Dynamics` (Shards: a batch over several models)."""
 
 
 def test_both_dynamics_implement_the_protocol_with_its_signatures():

@@ -133,3 +133,18 @@ def test_the_sweep_benchmarks_floor_counts_the_learners_multiply_adds():
     alone = dataclasses.replace(both, evader_policy="rule")
     assert sweep_throughput.update_macs(alone) == 4 * 64 * pursuer + 2 * pursuer
     assert sweep_throughput.matmul_rate(4, 16, 1, seconds=0.05) > 0
+
+
+def test_the_scale_section_probes_a_size_and_reports_it():
+    """env_throughput.py --scale-only: a size probe measures rate and memory and the
+    report prints it; the probe's option is DYNAMICS:ENVS:REPEATS."""
+    throughput = load("env_throughput")
+    args = throughput.parse_args(["--scale-only", "--quick"])
+    assert args.scale_only and not throughput.parse_args(["--no-scale"]).scale_only
+    assert throughput.parse_args(["--scale-probe", "grid:256:1"]).scale_probe == ("grid", 256, 1)
+    scale = load("env_scale")
+    probe = scale.size_probe("grid", 256, 1)
+    assert probe["models"] == 1 and probe["median_env_steps_per_s"] > 0
+    assert probe["after_steps"]["VmRSS"] > 0 and probe["arena_reserved_mb"] > 0
+    text = "\n".join(scale.report({"envs_per_model": {"grid": 1024}, "sizes": [probe], "layouts": []}))
+    assert "| grid | 256 | 1 |" in text

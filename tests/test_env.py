@@ -614,14 +614,17 @@ def blob_cell(frame: np.ndarray, config: EnvConfig, colour: str) -> tuple[float,
     L, W = config.arena_size
     # The top camera is orthographic, centred on the arena, its vertical extent
     # fovy = max(L, W) * margin; models/arena.xml and mjcf.compose_env_mjcf. The view
-    # lies below the caption band (record/video.py), at the frame's width.
+    # lies between the caption band and the legend band (record/video.py), at the
+    # frame's width.
     from crs_mujoco.record.caption import caption_rows
+    from crs_mujoco.record.legend import legend_rows
 
     band = caption_rows(w, h)
+    view = h - band - legend_rows(w, h)
     extent = max(L, W) * 1.06
-    px_per_cell = (h - band) / extent
+    px_per_cell = view / extent
     x = L / 2 + (xs.mean() + 0.5 - w / 2) / px_per_cell
-    y = W / 2 - (ys.mean() + 0.5 - band - (h - band) / 2) / px_per_cell
+    y = W / 2 - (ys.mean() + 0.5 - band - view / 2) / px_per_cell
     return x, y
 
 

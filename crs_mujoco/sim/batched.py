@@ -138,8 +138,16 @@ class BatchedPursuit:
     """
 
     def __init__(
-        self, config: EnvConfig | Sequence[EnvConfig], num_envs: int, autoreset: bool = True
+        self,
+        config: EnvConfig | Sequence[EnvConfig],
+        num_envs: int,
+        autoreset: bool = True,
+        envs_per_model: int | None = None,
     ) -> None:
+        """`envs_per_model`: the most envs one MuJoCo model holds; a larger batch is split
+        over several (default: `sim.dynamics.ENVS_PER_MODEL` of the dynamics, chosen by
+        measurement, docs/performance.md). Grid results do not depend on it; physical
+        ones are exactly reproducible for the same split (docs/rules.md: Physical mode)."""
         if not isinstance(num_envs, numbers.Integral) or isinstance(num_envs, bool) or num_envs < 1:
             raise ValueError(f"num_envs={num_envs!r} is invalid: expected an integer >= 1")
         if not isinstance(config, EnvConfig) and not (
@@ -153,7 +161,7 @@ class BatchedPursuit:
         self.config = self.params.shape
         """The first env's config (every env shares its shape fields; see `params`)."""
         self.autoreset = autoreset
-        self.dynamics: Dynamics = make_dynamics(self.params, self.num_envs)
+        self.dynamics: Dynamics = make_dynamics(self.params, self.num_envs, envs_per_model)
         """How the bodies move (`sim/dynamics.py`): the grid's lattice or, with
         `dynamics="physical"` (docs/rules.md: Physical mode), bodies with mass."""
         # One start sampler per distinct config; env b uses sampler `_sampler_of[b]`.

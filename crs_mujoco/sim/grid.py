@@ -30,12 +30,16 @@ class GridDynamics:
     draws = False
     """New episodes draw nothing of the dynamics from their streams."""
 
-    def __init__(self, config: EnvConfig | Params, num_envs: int) -> None:
+    def __init__(
+        self, config: EnvConfig | Params, num_envs: int, model: mujoco.MjModel | None = None
+    ) -> None:
+        """`model`: a model `compose` made for these envs, used as it is (stepping reads a
+        model and writes only its data, so models of equal tiles can be shared)."""
         self.params = as_params(config)
         config = self.params.shape
         self.config = config
         self.num_envs = num_envs
-        self.model = build_model(self.params, num_envs)
+        self.model = self.compose(self.params, num_envs) if model is None else model
         self.data = mujoco.MjData(self.model)
         n_agents = config.n_agents
         self.n_pursuers = config.n_pursuers
@@ -58,6 +62,11 @@ class GridDynamics:
         self.period_s = self.model.opt.timestep * config.physics_substeps
         self._period = np.array(self.period_s)
         """period_s as a 0-d array (cheaper to divide by than a Python float)."""
+
+    @staticmethod
+    def compose(params: Params, num_envs: int) -> mujoco.MjModel:
+        """The tiled model of `num_envs` envs of `params`."""
+        return build_model(params, num_envs)
 
     # -- the dynamics (sim.dynamics.Dynamics) ----------------------------------------
     def obstacles(self, env: int) -> list[dict]:

@@ -305,6 +305,11 @@ def _strip_drawing(spec: mujoco.MjSpec) -> None:
         spec.delete(light)
 
 
+def tile_key(config: EnvConfig) -> tuple:
+    """What an env's tile in a tiled model depends on: envs of equal keys get equal tiles."""
+    return (config.arena_size, config.n_pursuers, config.n_evaders, config.boundary)
+
+
 def build_model(
     config: EnvConfig | Params, num_envs: int, physical: bool = False, obstacles=None
 ) -> mujoco.MjModel:
@@ -322,7 +327,7 @@ def build_model(
 
     def child_of(b: int) -> mujoco.MjSpec:
         cfg = params.config_of(b)
-        key = (cfg.arena_size, cfg.n_pursuers, cfg.n_evaders, cfg.boundary)
+        key = tile_key(cfg)
         if key not in children:
             children[key] = env_spec(cfg, obstacles or ())
             if physical:

@@ -37,6 +37,7 @@ thread it is the faster, and it needs no copy of the state per substep.
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Sequence
 
 import mujoco
@@ -92,10 +93,13 @@ class PhysicalArenas:
         config: EnvConfig | Params,
         num_envs: int,
         obstacles: Sequence[Sequence[dict]] | None = None,
+        model: mujoco.MjModel | None = None,
     ) -> None:
         """`obstacles`: per env, its obstacle dicts (`game/obstacles.py`); every env has
         the same shapes in the same order (a map, or `random:N` boxes), placed as it says
-        (`set_obstacles` moves them later, e.g. per episode)."""
+        (`set_obstacles` moves them later, e.g. per episode). `model`: a model
+        `build_model` made for these envs and the first env's obstacles, copied (the
+        arenas write into theirs)."""
         params = as_params(config)
         config = params.shape
         if not config.physical:
@@ -111,7 +115,10 @@ class PhysicalArenas:
                 f"obstacles: expected one list per env ({num_envs}), got {len(per_env)}"
             )
         template = [check_obstacle(o, f"obstacles[0][{i}]") for i, o in enumerate(per_env[0])]
-        self.model = build_model(params, num_envs, physical=True, obstacles=template)
+        if model is None:
+            self.model = build_model(params, num_envs, physical=True, obstacles=template)
+        else:
+            self.model = copy.copy(model)
         self.data = mujoco.MjData(self.model)
         n = config.n_agents
         self.n_pursuers = config.n_pursuers
@@ -350,9 +357,10 @@ class PhysicalDynamics:
     obstacles from `EnvConfig.obstacles`, bodies placed at rest, agents out of play
     frozen, a step measured for the core."""
 
-    def __init__(self, config: EnvConfig | Params, num_envs: int) -> None:
-        from crs_mujoco.sim.obstacle_maps import load_map
-
+    def __init__(
+        self, config: EnvConfig | Params, num_envs: int, model: mujoco.MjModel | None = None
+    ) -> None:
+        """`model`: a model `compose` made for these envs (copied: the arenas write into it)."""
         params = as_params(config)
         cfg = params.shape
         self.num_envs = num_envs
@@ -361,15 +369,30 @@ class PhysicalDynamics:
         self._kind, self._arg = parse_obstacles(cfg.obstacles, map_names(), "EnvConfig.obstacles")
         self.draws = self._kind == "random"
         """Each episode draws its `random:N` boxes from its stream."""
-        self._excluded = None
-        items: list[dict] = []
-        if self._kind == "map":
-            items = load_map(self._arg, cfg.arena_size)
-            self._excluded = excluded_cells(items, cfg.arena_size, max(cfg.agent_radii))[None]
-        elif self.draws:  # placeholders until each episode draws its own
-            items = episode_obstacles(np.zeros((1, 2)), self._arg, cfg.arena_size)[0]
+        items, self._excluded = self._template(cfg)
         self._arena_size, self._clearance = cfg.arena_size, max(cfg.agent_radii)
-        self.arenas = PhysicalArenas(params, num_envs, [items] * num_envs)
+        self.arenas = PhysicalArenas(params, num_envs, [items] * num_envs, model)
+
+    @staticmethod
+    def _template(cfg: EnvConfig) -> tuple[list[dict], np.ndarray | None]:
+        """The obstacles every env starts with (the map's; `random:N` placeholders until each
+        episode draws its own) and, for a map, the start cells they exclude (1, L + 1, W + 1)."""
+        from crs_mujoco.sim.obstacle_maps import load_map
+
+        kind, arg = parse_obstacles(cfg.obstacles, map_names(), "EnvConfig.obstacles")
+        if kind == "map":
+            items = load_map(arg, cfg.arena_size)
+            return items, excluded_cells(items, cfg.arena_size, max(cfg.agent_radii))[None]
+        if kind == "random":
+            return episode_obstacles(np.zeros((1, 2)), arg, cfg.arena_size)[0], None
+        return [], None
+
+    @classmethod
+    def compose(cls, params: Params, num_envs: int) -> mujoco.MjModel:
+        """The tiled model of `num_envs` envs of `params`, with their obstacle geoms."""
+        items = cls._template(params.shape)[0]
+        template = [check_obstacle(o, f"obstacles[0][{i}]") for i, o in enumerate(items)]
+        return build_model(params, num_envs, physical=True, obstacles=template)
 
     def obstacles(self, env: int) -> list[dict]:
         """Env `env`'s obstacles in its current episode, as dicts (metres)."""
@@ -422,6 +445,11 @@ class PhysicalDynamics:
         """Continue from a `snapshot` of arenas of the same shape."""
         if saved is None:
             raise ValueError("snapshot holds no physics state: it is not of a physical env")
+        if "models" in saved:
+            raise ValueError(
+                f"snapshot's physics state is of models of {saved['envs_per_model']} envs; "
+                f"this env holds its {self.num_envs} envs in one model"
+            )
         self.arenas.set_state(saved)
 
     def mj_models(self) -> list[tuple[mujoco.MjModel, mujoco.MjData]]:
