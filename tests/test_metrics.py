@@ -34,6 +34,18 @@ def test_mean_interval_uses_the_sample_standard_deviation():
     assert all(math.isnan(v) for v in mean_interval([]))
 
 
+def test_the_mean_steps_interval_never_goes_below_zero():
+    """A skewed sample's normal interval reaches below 0 (steps 1, 1, 1, 150: about
+    -35); no mean of step counts can, so the summary's low end stops at 0."""
+    steps = [1, 1, 1, 150]
+    m, lo, hi = mean_interval(steps)
+    assert lo < 0  # what the unclipped interval gives
+    s = summarize([True] * 4, steps, [False] * 4)
+    assert s["mean_steps"] == m
+    assert s["mean_steps_ci95"] == [0.0, hi]
+    assert mean_interval([1.0, 2.0, 3.0, 4.0], floor=0.0) == mean_interval([1.0, 2.0, 3.0, 4.0])
+
+
 def test_summarize_reports_the_spec_metrics():
     s = summarize([True, False, True, True], [10, 150, 20, 30], [False, True, False, False])
     assert s["episodes"] == 4

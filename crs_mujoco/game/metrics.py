@@ -34,8 +34,14 @@ def wilson_interval(successes: int, n: int, z: float = Z95) -> tuple[float, floa
     return (max(0.0, centre - half), min(1.0, centre + half))
 
 
-def mean_interval(values: Sequence[float], z: float = Z95) -> tuple[float, float, float]:
-    """(mean, low, high): normal 95% interval of the mean; zero width for n == 1."""
+def mean_interval(
+    values: Sequence[float], z: float = Z95, floor: float = -math.inf
+) -> tuple[float, float, float]:
+    """(mean, low, high): normal 95% interval of the mean; zero width for n == 1.
+
+    `floor` is the least value the quantity can take (0 for a count of steps): a skewed
+    sample's normal interval can reach below it (steps 1, 1, 1, 150: about -35), and a
+    mean below the floor is impossible, so the low end is clipped there."""
     x = np.asarray(values, dtype=np.float64)
     if len(x) == 0:
         return (math.nan, math.nan, math.nan)
@@ -43,7 +49,7 @@ def mean_interval(values: Sequence[float], z: float = Z95) -> tuple[float, float
     if len(x) == 1:
         return (m, m, m)
     half = z * float(x.std(ddof=1)) / math.sqrt(len(x))
-    return (m, m - half, m + half)
+    return (m, max(m - half, floor), m + half)
 
 
 def summarize(success: Sequence[bool], steps: Sequence[int], evader_exit: Sequence[bool]) -> dict:
@@ -52,7 +58,7 @@ def summarize(success: Sequence[bool], steps: Sequence[int], evader_exit: Sequen
     success = np.asarray(success, dtype=bool)
     exits = np.asarray(evader_exit, dtype=bool)
     n = len(success)
-    mean_steps, lo, hi = (None, None, None) if n == 0 else mean_interval(steps)
+    mean_steps, lo, hi = (None, None, None) if n == 0 else mean_interval(steps, floor=0.0)
     return {
         "episodes": n,
         "success_rate": float(success.mean()) if n else None,
