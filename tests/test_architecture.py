@@ -203,7 +203,7 @@ def test_both_dynamics_implement_the_protocol_with_its_signatures():
             assert list(got.parameters) == list(signature.parameters), (name, method)
 
 
-DYNAMICS_CLASSES = {"GridDynamics", "PhysicalDynamics", "PhysicalArenas", "TiledPhysics"}
+DYNAMICS_CLASSES = {"GridDynamics", "PhysicalDynamics", "PhysicalArenas"}
 
 
 def _mode_tests(source: str, flags=("physical", "physics", "dynamics")) -> list[int]:

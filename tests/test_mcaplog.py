@@ -929,7 +929,7 @@ def test_background_writer_writes_the_same_bytes_as_writing_in_process(tmp_path)
 
 
 def test_scene_agents_take_the_mjcf_colours(log_path):
-    from crs_mujoco.sim.physics import env_spec
+    from crs_mujoco.sim.mjcf import env_spec
 
     model = env_spec(CONFIG).compile()
     with log_path.open("rb") as f:

@@ -25,7 +25,7 @@ from crs_mujoco.files import writable_file, write_json
 def max_video_size() -> int:
     """The largest video side, pixels: the offscreen buffer of `models/arena.xml`."""
     from crs_mujoco.game.config import EnvConfig
-    from crs_mujoco.sim.physics import env_spec
+    from crs_mujoco.sim.mjcf import env_spec
 
     visual = env_spec(EnvConfig()).visual.global_
     return int(min(visual.offwidth, visual.offheight))

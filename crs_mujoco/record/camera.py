@@ -17,7 +17,7 @@ import numpy as np
 
 from crs_mujoco.game.config import EnvConfig
 from crs_mujoco.record.trace import Frame
-from crs_mujoco.sim.physics import TOP_CAMERA, env_spec
+from crs_mujoco.sim.mjcf import TOP_CAMERA, env_spec
 
 CAMERAS = ("arena", "agents", "perspective")
 """`arena`: the whole arena (the MJCF's top camera); `agents`: follows the agents in play;

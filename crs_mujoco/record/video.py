@@ -1,6 +1,6 @@
 """Offscreen rendering: top-down frames of an episode with the sensor overlays, and videos.
 
-A `TraceRenderer` owns a one-arena MuJoCo model (`physics.TiledPhysics(config, 1)`, the
+A `TraceRenderer` owns a one-arena MuJoCo model (`grid.GridDynamics(config, 1)`, the
 MJCF of `models/`) and a `mujoco.Renderer` looking through the arena's orthographic
 top-down camera. `render(frame, history)` puts the bodies at the frame's cells and adds
 overlay geoms to the renderer's scene:
@@ -66,7 +66,8 @@ from crs_mujoco.record.gl import install_hint, select_gl_backend
 from crs_mujoco.record.legend import AgentLabels, legend_band, legend_rows
 from crs_mujoco.record.style import PALETTE, REGIME_RGBA, agent_shades
 from crs_mujoco.record.trace import EpisodeTrace, Frame
-from crs_mujoco.sim.physics import TOP_CAMERA, TiledPhysics, agent_names, env_spec
+from crs_mujoco.sim.grid import GridDynamics
+from crs_mujoco.sim.mjcf import TOP_CAMERA, agent_names, env_spec
 
 HEADING_RGBA = PALETTE["heading"]
 TRAIL_ALPHA = (0.05, 0.30)
@@ -154,7 +155,7 @@ def _apply_arena_visual(model: mujoco.MjModel, config: EnvConfig) -> None:
     """Give `model` the headlight and render quality of the arena's MJCF.
 
     The tiled model carries only the offscreen buffer size of `<visual>`
-    (`physics.env_xml_header`); without this its headlight and shadow map would be
+    (`mjcf.env_xml_header`); without this its headlight and shadow map would be
     MuJoCo's defaults instead of `models/arena.xml`'s.
     """
     visual = env_spec(config).visual
@@ -234,7 +235,7 @@ class TraceRenderer:
         )
         self.labels = AgentLabels(config, self.width)
         self.labels.enabled &= legend and camera != "perspective"
-        self.physics = TiledPhysics(config, 1)
+        self.physics = GridDynamics(config, 1)
         model = self.physics.model
         self.camera_name = self.physics.camera_name(0)
         prefix = self.camera_name.removesuffix(TOP_CAMERA)  # the env's name prefix in the model

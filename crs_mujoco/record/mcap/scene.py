@@ -232,7 +232,7 @@ class _SceneParts:
 @functools.lru_cache(maxsize=32)
 def _agent_looks(cfg: EnvConfig) -> dict[str, tuple[tuple[float, ...], float]]:
     """Agent id -> (MJCF rgba of its sphere, drawn diameter in cells)."""
-    from crs_mujoco.sim.physics import agent_names, env_spec
+    from crs_mujoco.sim.mjcf import agent_names, env_spec
 
     model = env_spec(cfg).compile()
     out = {}

@@ -46,14 +46,14 @@ PHASE_SEPARATION_PERIODS = 1
 @functools.lru_cache(maxsize=32)
 def control_period_s(config: EnvConfig) -> float:
     """Seconds of one control step: the MJCF's `option/timestep`."""
-    from crs_mujoco.sim.physics import env_spec
+    from crs_mujoco.sim.mjcf import env_spec
 
     return float(env_spec(config).option.timestep)
 
 
 @functools.lru_cache(maxsize=32)
 def _compiled_xml(config: EnvConfig) -> str:
-    from crs_mujoco.sim.physics import env_xml
+    from crs_mujoco.sim.mjcf import env_xml
 
     return env_xml(config)
 
