@@ -21,7 +21,7 @@ from crs_mujoco.game.moves import EVADER_MOVES, HOVER, PURSUER_MOVES
 from crs_mujoco.game.sensor import REGIME_NAMES, REGIMES
 from crs_mujoco.sim.batched import BatchedPursuit, StepResult
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 _PETTINGZOO_NAMES = ("PursuitEnv", "parallel_env", "env", "raw_env")
 """Exported from `crs_mujoco.sim.pettingzoo`, imported only when asked for (PettingZoo is
