@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import shutil
+from pathlib import Path
+
 import pytest
 
 
@@ -17,3 +20,12 @@ def one_torch_thread():
     torch.set_num_threads(1)
     yield
     torch.set_num_threads(before)
+
+
+@pytest.fixture()
+def run_copy(trained, tmp_path) -> Path:
+    """A copy of the run folder of the module's own `trained` fixture (each module that asks
+    for this one defines it), for a test to change."""
+    out = tmp_path / "run"
+    shutil.copytree(trained, out)
+    return out

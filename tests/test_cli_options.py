@@ -6,51 +6,16 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from tiny import TINY
+from cli_helpers import error_of
+from tiny import TINY_ROLLOUT, TINY_TRAIN, tiny_grid
 
 from crs_mujoco.cli import main
-
-TRAIN = ["train", *TINY, "--episodes", "2", "--test-episodes", "2"]
-ROLLOUT = ["rollout", "--episodes", "2", "--set", "arena_size=[20,20]", "--set", "max_steps=5"]
-ROLLOUT += ["--quiet"]
-GRID = """\
-[grid]
-experiment = "delay"
-tau = [1, 3]
-
-[env]
-arena_size = [20, 20]
-max_steps = 8
-n_pursuers = 1
-
-[dqn]
-learning_starts = 8
-eps_decay_episodes = 2
-batch_size = 8
-hidden = [16]
-
-[run]
-train_episodes = 2
-test_episodes = 2
-torch_threads = 1
-device = "cpu"
-"""
-
-
-def error_of(argv: list) -> str:
-    try:
-        result = main([str(a) for a in argv])
-    except SystemExit as stop:
-        message = str(stop.code)
-        assert message.startswith("error: ") and "\n" not in message, message
-        return message
-    pytest.fail(f"accepted (returned {result!r}) instead of a one-line error")
 
 
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("trained") / "run"
-    main([*TRAIN, "--out", str(out)])
+    main([*TINY_TRAIN, "--out", str(out)])
     return out
 
 
@@ -58,12 +23,12 @@ def trained(tmp_path_factory) -> Path:
 def test_the_same_field_twice_in_set_is_refused(command, tmp_path):
     """--set dqn.lr=1e-3 --set dqn.lr=1e-4 trained with the last one, without a word."""
     grid = tmp_path / "grid.toml"
-    grid.write_text(GRID)
+    grid.write_text(tiny_grid())
     out = tmp_path / "out"
     argv, first, second = {
-        "train": (TRAIN, "dqn.lr=1e-3", "lr=1e-4"),
+        "train": (TINY_TRAIN, "dqn.lr=1e-3", "lr=1e-4"),
         "sweep": (["sweep", grid, "--setting", "walled", "--quiet"], "dqn.lr=1e-3", "lr=1e-4"),
-        "rollout": (ROLLOUT, "rc=3", "rc=4"),
+        "rollout": (TINY_ROLLOUT, "rc=3", "rc=4"),
     }[command]
     message = error_of([*argv, "--set", first, "--set", second, "--out", out])
     assert f"--set {first} and --set {second}" in message, message
@@ -72,7 +37,7 @@ def test_the_same_field_twice_in_set_is_refused(command, tmp_path):
 
 def test_the_same_value_twice_in_set_is_accepted(tmp_path):
     out = tmp_path / "ro"
-    assert main([*ROLLOUT, "--set", "rc=3", "--set", "rc=3", "--out", str(out)]) == out
+    assert main([*TINY_ROLLOUT, "--set", "rc=3", "--set", "rc=3", "--out", str(out)]) == out
 
 
 @pytest.mark.parametrize(
@@ -86,7 +51,7 @@ def test_the_same_value_twice_in_set_is_accepted(tmp_path):
 def test_log_episodes_beyond_the_run_are_an_error(selection, named, tmp_path):
     """--log-episodes test:99 with 2 test episodes trained and logged nothing."""
     out = tmp_path / "run"
-    message = error_of([*TRAIN, "--log-episodes", selection, "--out", out])
+    message = error_of([*TINY_TRAIN, "--log-episodes", selection, "--out", out])
     assert named in message, message
     assert not out.exists(), "refused after it began"
 
@@ -134,9 +99,9 @@ def test_eval_log_episodes_beyond_its_episodes_are_an_error(trained, tmp_path):
 def test_all_and_the_default_selection_fit_any_run(tmp_path):
     """`all` names every episode there is; the default (the first test episode) logs
     nothing in a training without test episodes instead of refusing it."""
-    main([*TRAIN[:-2], "--test-episodes", "0", "--out", str(tmp_path / "a")])
+    main([*TINY_TRAIN[:-2], "--test-episodes", "0", "--out", str(tmp_path / "a")])
     assert not (tmp_path / "a" / "logs").exists()
-    main([*TRAIN, "--log-episodes", "train:all,test:all", "--out", str(tmp_path / "b")])
+    main([*TINY_TRAIN, "--log-episodes", "train:all,test:all", "--out", str(tmp_path / "b")])
     assert len(list((tmp_path / "b" / "logs").rglob("*.mcap"))) == 4
 
 
@@ -158,12 +123,12 @@ def test_rollout_checks_its_own_options():
 def test_a_training_whose_exploration_is_cut_short_says_so(tmp_path, capsys):
     """train --episodes 60 (the decay spans 500) ended at epsilon 0.89 without a word."""
     capsys.readouterr()
-    main([*TRAIN, "--out", str(tmp_path / "short")])  # smoke decays over 100: 1 - 0.95 / 100
+    main([*TINY_TRAIN, "--out", str(tmp_path / "short")])  # smoke decays over 100: 1 - 0.95 / 100
     (line,) = [x for x in capsys.readouterr().err.splitlines() if x.startswith("warning:")]
     assert "exploration ends at epsilon 0.991, not dqn.eps_end=0.05" in line, line
     assert "dqn.eps_decay_episodes=100" in line and "this run trains 2" in line, line
     assert line.endswith("add --set dqn.eps_decay_episodes=1"), line
-    main([*TRAIN, "--set", "dqn.eps_decay_episodes=2", "--out", str(tmp_path / "whole")])
+    main([*TINY_TRAIN, "--set", "dqn.eps_decay_episodes=2", "--out", str(tmp_path / "whole")])
     assert "warning:" not in capsys.readouterr().err
 
 
@@ -183,7 +148,7 @@ def test_the_papers_protocol_and_fixed_policies_need_no_warning():
 
 def test_a_sweep_whose_exploration_is_cut_short_says_so_once(tmp_path, capsys):
     grid = tmp_path / "grid.toml"
-    grid.write_text(GRID.replace("eps_decay_episodes = 2", "eps_decay_episodes = 10"))
+    grid.write_text(tiny_grid().replace("eps_decay_episodes = 2", "eps_decay_episodes = 10"))
     capsys.readouterr()
     main(["sweep", str(grid), "--setting", "walled", "--quiet", "--out", str(tmp_path / "s")])
     warnings = [x for x in capsys.readouterr().err.splitlines() if x.startswith("warning:")]
@@ -198,7 +163,7 @@ def test_the_sweeps_closing_hint_is_a_command_of_the_package(tmp_path, capsys):
     from crs_mujoco.cli import build_parser
 
     grid = tmp_path / "grid.toml"
-    grid.write_text(GRID)
+    grid.write_text(tiny_grid())
     out = tmp_path / "s"
     capsys.readouterr()
     main(["sweep", str(grid), "--setting", "walled", "--quiet", "--out", str(out)])

@@ -17,58 +17,19 @@ import re
 import shutil
 import struct
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 import torch
-from tiny import TINY
+from cli_helpers import command, environment, error_of
+from tiny import TINY, TINY_ROLLOUT, TINY_TRAIN, tiny_grid
 
 from crs_mujoco.cli import main
-
-TRAIN = ["train", *TINY, "--episodes", "2", "--test-episodes", "2"]
-ROLLOUT = ["rollout", "--episodes", "2", "--set", "arena_size=[20,20]", "--set", "max_steps=5"]
-ROLLOUT += ["--quiet"]
-SWEEP_GRID = """\
-[grid]
-experiment = "delay"
-tau = [1, 3]
-
-[env]
-arena_size = [20, 20]
-max_steps = 8
-n_pursuers = 1
-
-[dqn]
-learning_starts = 8
-eps_decay_episodes = 2
-batch_size = 8
-hidden = [16]
-
-[run]
-train_episodes = 2
-test_episodes = 2
-torch_threads = 1
-device = "cpu"
-"""
-"""Two cells, one chunk, about a second."""
-
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 # -- helpers --------------------------------------------------------------------------
-def error_of(argv: list[str]) -> str:
-    """The message of the SystemExit that `argv` must end with."""
-    try:
-        result = main([str(a) for a in argv])
-    except SystemExit as stop:
-        return str(stop.code)
-    except Exception as err:  # what a user would see as a traceback
-        pytest.fail(f"traceback instead of a one-line error: {type(err).__name__}: {err}"[:600])
-    pytest.fail(f"accepted (returned {result!r}) instead of a one-line error")
-
-
 def without_set(argv: list[str], item: str) -> list[str]:
     """`argv` without its `--set item` (to set that field to another value: two values
     for one field are refused)."""
@@ -99,14 +60,8 @@ def status_of(argv: list[str], capsys) -> tuple[int, str]:
 
 def cli(*args, timeout: float = 120, **kwargs) -> subprocess.CompletedProcess:
     """The command in a process of its own."""
-    env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
     return subprocess.run(
-        [sys.executable, "-m", "crs_mujoco.cli", *map(str, args)],
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-        env=env,
-        **kwargs,
+        command(*args), capture_output=True, text=True, timeout=timeout, env=environment(), **kwargs
     )
 
 
@@ -140,21 +95,14 @@ def mcap_records(data: bytes) -> list[tuple[int, int, int]]:
 def trained(tmp_path_factory) -> Path:
     """A finished tiny run with both test episodes logged. Read only: copy it to change it."""
     out = tmp_path_factory.mktemp("trained") / "run"
-    main([*TRAIN, "--log-episodes", "test:all", "--out", str(out)])
-    return out
-
-
-@pytest.fixture()
-def run_copy(trained, tmp_path) -> Path:
-    out = tmp_path / "run"
-    shutil.copytree(trained, out)
+    main([*TINY_TRAIN, "--log-episodes", "test:all", "--out", str(out)])
     return out
 
 
 @pytest.fixture(scope="module")
 def grid(tmp_path_factory) -> Path:
     path = tmp_path_factory.mktemp("grid") / "grid.toml"
-    path.write_text(SWEEP_GRID)
+    path.write_text(tiny_grid())
     return path
 
 
@@ -185,13 +133,13 @@ def test_eval_and_rollout_out_into_a_training_run_are_refused(command, run_copy)
     command still resumes it.
     """
     before = files_of(run_copy)
-    argv = (["eval", "--run", run_copy, "--quiet"] if command == "eval" else list(ROLLOUT)) + [
+    argv = (["eval", "--run", run_copy, "--quiet"] if command == "eval" else list(TINY_ROLLOUT)) + [
         "--out",
         run_copy,
     ]
     assert_clear(error_of(argv), run_copy)
     assert files_of(run_copy) == before
-    assert main([*TRAIN, "--log-episodes", "test:all", "--out", str(run_copy)]) == run_copy
+    assert main([*TINY_TRAIN, "--log-episodes", "test:all", "--out", str(run_copy)]) == run_copy
 
 
 @pytest.fixture(scope="module")
@@ -242,10 +190,10 @@ def test_a_command_out_into_another_commands_folder_is_refused(
         message = str(stop.value.code)
     else:
         argv = {
-            "train": [*TRAIN, "--out", out],
+            "train": [*TINY_TRAIN, "--out", out],
             "sweep": sweep_argv(grid, out),
             "eval": ["eval", "--run", trained, "--quiet", "--out", out],
-            "rollout": [*ROLLOUT, "--out", out],
+            "rollout": [*TINY_ROLLOUT, "--out", out],
         }[command]
         message = error_of(argv)
     assert_clear(message, out, holds, "choose another --out")
@@ -267,15 +215,15 @@ def test_eval_and_rollout_never_overwrite_other_results(trained, tmp_path):
     assert_clear(
         message, out, "pursuer_policy: 'random' there, 'rule' here", "choose another --out"
     )
-    assert_clear(error_of([*ROLLOUT, "--out", out]), out, "would overwrite")
+    assert_clear(error_of([*TINY_ROLLOUT, "--out", out]), out, "would overwrite")
     assert files_of(out) == before
     main([*map(str, evaluate), "--pursuer-policy", "random"])  # the same eval again
     assert files_of(out)["summary.json"] == before["summary.json"]
     rolled = tmp_path / "rollout"
-    main([*ROLLOUT, "--out", str(rolled)])
-    main([*ROLLOUT, "--out", str(rolled)])  # the same rollout again
+    main([*TINY_ROLLOUT, "--out", str(rolled)])
+    main([*TINY_ROLLOUT, "--out", str(rolled)])  # the same rollout again
     kept = files_of(rolled)
-    more = [*ROLLOUT, "--out", rolled]
+    more = [*TINY_ROLLOUT, "--out", rolled]
     more[more.index("--episodes") + 1] = "3"
     assert_clear(error_of(more), rolled, "episodes: 2 there, 3 here")
     assert files_of(rolled) == kept
@@ -391,7 +339,7 @@ def test_checkpoint_minutes_must_be_a_non_negative_number(minutes, grid, tmp_pat
 def test_rollout_num_envs_must_be_at_least_one(num_envs, tmp_path):
     """rollout --num-envs 0 ran with one env and recorded 0 in config.json."""
     out = tmp_path / "ro"
-    message = error_of([*ROLLOUT, "--num-envs", num_envs, "--out", out])
+    message = error_of([*TINY_ROLLOUT, "--num-envs", num_envs, "--out", out])
     assert_clear(message, "--num-envs", num_envs, ">= 1")
     assert not out.exists()
 
@@ -405,9 +353,8 @@ def test_log_runs_out_of_range_is_an_error(command, trained, tmp_path):
     """
     out = tmp_path / "out"
     select = ["--log-episodes", "test:all", "--log-runs", "5", "--out", out]
-    argv = (
-        [*TRAIN, *select] if command == "train" else ["eval", "--run", trained, "--quiet", *select]
-    )
+    evaluate = ["eval", "--run", trained, "--quiet", *select]
+    argv = [*TINY_TRAIN, *select] if command == "train" else evaluate
     message = error_of(argv)
     assert_clear(message, "--log-runs", "5", "0")
     assert not (out / "config.json").exists()
@@ -444,9 +391,9 @@ OUT_COMMANDS = ("train", "eval", "rollout", "sweep", "render", "replay --json", 
 
 def out_command(command: str, out: Path, run: Path, log: Path, grid: Path) -> list:
     return {
-        "train": [*TRAIN, "--out", out],
+        "train": [*TINY_TRAIN, "--out", out],
         "eval": ["eval", "--run", run, "--quiet", "--out", out],
-        "rollout": [*ROLLOUT, "--out", out],
+        "rollout": [*TINY_ROLLOUT, "--out", out],
         "sweep": sweep_argv(grid, out),
         "render": ["render", "--run", run, "--size", "64", "--out", out],
         "replay --json": ["replay", log, "--json", out],
@@ -485,7 +432,8 @@ def _damage(path: Path, how: str) -> None:
 def test_a_damaged_checkpoint_or_policy_is_a_clear_error(name, how, run_copy):
     """An empty, random or truncated checkpoint.pt / policy.pt was a traceback."""
     _damage(run_copy / name, how)
-    argv = [*TRAIN, "--out", run_copy] if name == "checkpoint.pt" else ["eval", "--run", run_copy]
+    resume = [*TINY_TRAIN, "--out", run_copy]
+    argv = resume if name == "checkpoint.pt" else ["eval", "--run", run_copy]
     assert_clear(error_of([*argv, "--quiet"]), run_copy / name)
 
 
@@ -526,7 +474,7 @@ def test_eval_of_a_folder_that_is_not_a_training_run_is_a_clear_error(folder, tm
     """eval --run on a rollout folder or a config.json of {} was `KeyError: 'run'`."""
     run = tmp_path / "not-a-run"
     if folder == "rollout":
-        main([*ROLLOUT, "--out", str(run)])
+        main([*TINY_ROLLOUT, "--out", str(run)])
     else:
         run.mkdir()
         (run / "config.json").write_text("{}")
@@ -535,7 +483,7 @@ def test_eval_of_a_folder_that_is_not_a_training_run_is_a_clear_error(folder, tm
 
 def test_rollout_negative_seed_is_a_clear_error():
     """rollout --seed -1 was a traceback."""
-    assert_clear(error_of([*ROLLOUT, "--seed", "-1"]), "--seed", "-1", ">= 0")
+    assert_clear(error_of([*TINY_ROLLOUT, "--seed", "-1"]), "--seed", "-1", ">= 0")
 
 
 def _limit_memory() -> None:
@@ -555,7 +503,7 @@ def test_large_radii_cost_memory_of_the_arena_not_of_the_radii(scenario):
     is the usual clear refusal.
     """
     radii = ["--set", "rc=3000", "--set", "rd=6000", "--set", f"scenario={scenario}"]
-    done = cli(*ROLLOUT, "--num-envs", "1", *radii, timeout=60, preexec_fn=_limit_memory)
+    done = cli(*TINY_ROLLOUT, "--num-envs", "1", *radii, timeout=60, preexec_fn=_limit_memory)
     assert "Traceback" not in done.stderr, done.stderr[-2000:]
     if scenario == 1:
         assert done.returncode == 0, done.stderr[-2000:]
@@ -568,7 +516,7 @@ def test_large_radii_cost_memory_of_the_arena_not_of_the_radii(scenario):
 def test_device_cuda_without_a_gpu_is_a_clear_error(tmp_path):
     """train --device cuda without a GPU was a traceback."""
     out = tmp_path / "run"
-    assert_clear(error_of([*TRAIN, "--device", "cuda", "--out", out]), "cuda")
+    assert_clear(error_of([*TINY_TRAIN, "--device", "cuda", "--out", out]), "cuda")
     assert not (out / "config.json").exists()
 
 
@@ -600,7 +548,7 @@ def test_bad_replay_video_options_are_a_clear_error(options, needles, trained, t
 )
 def test_a_value_of_the_wrong_type_names_its_field(override, needles, tmp_path):
     """arena_size=0 and hidden=64 said "'int' object is not iterable"."""
-    message = error_of([*TRAIN, "--set", override, "--out", tmp_path / "run"])
+    message = error_of([*TINY_TRAIN, "--set", override, "--out", tmp_path / "run"])
     assert "not iterable" not in message
     assert_clear(message, *needles)
 
@@ -616,7 +564,8 @@ def test_a_corrupt_config_or_grid_file_is_reported_with_its_path(
         path, argv = out / "grid.json", sweep_argv(grid, out)
     else:
         path = run_copy / "config.json"
-        argv = [*TRAIN, "--out", run_copy] if command == "train" else ["eval", "--run", run_copy]
+        resume = [*TINY_TRAIN, "--out", run_copy]
+        argv = resume if command == "train" else ["eval", "--run", run_copy]
     path.write_text('{"run": {oops')
     assert_clear(error_of([*argv, "--quiet"]), path)
 
@@ -629,7 +578,7 @@ def test_the_refusal_of_another_configuration_names_the_fields_that_differ(
     options, field, run_copy
 ):
     """Refusing a different configuration did not name the fields that differ."""
-    message = error_of([*TRAIN, *options, "--out", run_copy])
+    message = error_of([*TINY_TRAIN, *options, "--out", run_copy])
     assert_clear(message, "different configuration", field)
 
 
@@ -642,7 +591,7 @@ def test_a_huge_arena_fails_before_anything_is_written(tmp_path):
     out = tmp_path / "run"
     try:
         huge = ["--set", "env.arena_size=[100000,100000]"]
-        main([*without_set(TRAIN, "env.arena_size=[20,20]"), *huge, "--out", str(out)])
+        main([*without_set(TINY_TRAIN, "env.arena_size=[20,20]"), *huge, "--out", str(out)])
     except SystemExit as stop:
         assert_clear(str(stop.code), "arena_size")
         assert not (out / "config.json").exists()
@@ -652,7 +601,7 @@ def test_an_arena_of_170_cells_or_more_plays(tmp_path):
     """Any arena with a side of 170 cells or more failed: "fovy too large in camera 'top'"
     (found with the huge-arena case: the limit is far below "huge")."""
     try:
-        main([*without_set(ROLLOUT, "arena_size=[20,20]"), "--set", "arena_size=[170,170]"])
+        main([*without_set(TINY_ROLLOUT, "arena_size=[20,20]"), "--set", "arena_size=[170,170]"])
     except Exception as err:
         pytest.fail(f"{type(err).__name__}: {err}"[:400])
 

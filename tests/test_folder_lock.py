@@ -18,7 +18,8 @@ import time
 from pathlib import Path
 
 import pytest
-from tiny import TINY
+from cli_helpers import command, environment, start
+from tiny import TINY, TINY_ROLLOUT, tiny_grid
 
 from crs_mujoco.cli import main
 from crs_mujoco.experiments import lock
@@ -35,49 +36,12 @@ LONG_TRAIN = [
 ]
 """A training that runs far longer than a test waits (it is stopped by the test)."""
 SHORT_TRAIN = ["train", *TINY, "--episodes", "3", "--test-episodes", "2", "--log-episodes", "none"]
-ROLLOUT = ["rollout", "--episodes", "2", "--set", "arena_size=[20,20]", "--set", "max_steps=5"]
-ROLLOUT += ["--quiet"]
-GRID = """\
-[grid]
-experiment = "delay"
-tau = [1, 3]
-
-[env]
-arena_size = [20, 20]
-max_steps = 8
-n_pursuers = 1
-
-[dqn]
-learning_starts = 8
-eps_decay_episodes = 2
-batch_size = 8
-hidden = [16]
-
-[run]
-train_episodes = {episodes}
-test_episodes = 2
-torch_threads = 1
-device = "cpu"
-"""
 DEADLINE_S = 180
 
 
-def command(*args) -> list[str]:
-    return [sys.executable, "-m", "crs_mujoco.cli", *map(str, args)]
-
-
-def start(args: list, log: Path) -> subprocess.Popen:
-    env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
-    with log.open("w") as err:
-        return subprocess.Popen(
-            command(*args), stdout=subprocess.DEVNULL, stderr=err, env=env, start_new_session=True
-        )
-
-
 def run(args: list) -> subprocess.CompletedProcess:
-    env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
     return subprocess.run(
-        command(*args), capture_output=True, text=True, env=env, timeout=DEADLINE_S
+        command(*args), capture_output=True, text=True, env=environment(), timeout=DEADLINE_S
     )
 
 
@@ -138,7 +102,7 @@ def test_a_sweep_of_another_grid_into_a_sweep_in_use_is_refused(tmp_path):
     """Two sweeps with different --set into one --out left rows of two grids; now the
     second is refused while the first runs, and no row of it is written."""
     grid = tmp_path / "grid.toml"
-    grid.write_text(GRID.format(episodes=3000))
+    grid.write_text(tiny_grid(3000))
     out = tmp_path / "sweep"
     sweep = ["sweep", grid, "--setting", "walled", "--quiet", "--out", out]
     first = start([*sweep, "--set", "dqn.lr=1e-3"], tmp_path / "first.err")
@@ -189,7 +153,7 @@ def test_the_shards_of_one_sweep_share_its_folder(tmp_path, capsys):
     from crs_mujoco.experiments.grid import expand
 
     grid = tmp_path / "grid.toml"
-    grid.write_text(GRID.format(episodes=2))
+    grid.write_text(tiny_grid(2))
     cells = expand([str(grid)], "walled", False, (), None, None)
     key = lock.run_key(sorted(c.cell_id for c in cells))
     out = tmp_path / "sweep"
@@ -212,7 +176,7 @@ def test_a_killed_holder_leaves_the_folder_free(tmp_path):
     proc.kill()
     proc.wait()
     assert (out / lock.LOCK_NAME).is_file()
-    assert main([*ROLLOUT, "--out", str(out)]) == out
+    assert main([*TINY_ROLLOUT, "--out", str(out)]) == out
 
 
 @pytest.fixture(scope="module")
@@ -228,10 +192,10 @@ def test_every_command_that_writes_a_folder_is_refused_while_another_holds_it(
 ):
     out = tmp_path / "out"
     grid = tmp_path / "grid.toml"
-    grid.write_text(GRID.format(episodes=2))
+    grid.write_text(tiny_grid(2))
     argv = {
         "eval": ["eval", "--run", trained, "--quiet", "--out", out],
-        "rollout": [*ROLLOUT, "--out", out],
+        "rollout": [*TINY_ROLLOUT, "--out", out],
         "train": [*SHORT_TRAIN, "--out", out],
         "sweep": ["sweep", grid, "--setting", "walled", "--quiet", "--out", out],
     }[command]
@@ -263,7 +227,7 @@ def test_a_command_removes_the_temporaries_a_killed_one_left(tmp_path):
     stale = mine.with_name(mine.name.replace(f".{os.getpid()}@", f".{dead.stdout.strip()}@"))
     os.replace(mine, stale)
     assert TEMPORARY_NAME.match(stale.name)
-    main([*ROLLOUT, "--out", str(out)])
+    main([*TINY_ROLLOUT, "--out", str(out)])
     assert not stale.exists()
 
 
@@ -272,11 +236,11 @@ def test_an_empty_out_is_refused(command, trained, tmp_path, monkeypatch):
     """--out "" wrote into the current folder."""
     monkeypatch.chdir(tmp_path)
     grid = tmp_path / "grid.toml"
-    grid.write_text(GRID.format(episodes=2))
+    grid.write_text(tiny_grid(2))
     argv = {
         "train": SHORT_TRAIN,
         "eval": ["eval", "--run", trained, "--quiet"],
-        "rollout": ROLLOUT,
+        "rollout": TINY_ROLLOUT,
         "sweep": ["sweep", grid, "--setting", "walled", "--quiet"],
     }[command]
     with pytest.raises(SystemExit) as refused:
@@ -292,9 +256,9 @@ def test_the_lock_is_exclusive_unless_the_key_is_shared(tmp_path):
     with lock.hold(tmp_path, "sweep", "grid-a"):
         with lock.hold(tmp_path, "sweep", "grid-a"):
             pass
-        for command, key in (("sweep", "grid-b"), ("train", None), ("rollout", None)):
+        for name, key in (("sweep", "grid-b"), ("train", None), ("rollout", None)):
             with pytest.raises(lock.FolderBusy, match="in use by crs-mujoco sweep"):
-                with lock.hold(tmp_path, command, key):
+                with lock.hold(tmp_path, name, key):
                     pass
     with lock.hold(tmp_path, "train"):
         with pytest.raises(lock.FolderBusy, match="in use by crs-mujoco train"):

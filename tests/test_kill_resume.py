@@ -16,13 +16,13 @@ import json
 import os
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
+from cli_helpers import command, environment, start
 from tiny import TINY
 
 from crs_mujoco.record.mcap.reader import read_log
@@ -72,14 +72,6 @@ DEADLINE_S = 300
 """Catches a hang; generous, since the suite's workers share the cores with each other."""
 
 
-def command(*args) -> list[str]:
-    return [sys.executable, "-m", "crs_mujoco.cli", *map(str, args)]
-
-
-def environment() -> dict[str, str]:
-    return {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
-
-
 def run_to_end(args: list, log: Path) -> str:
     with log.open("w") as err:
         done = subprocess.run(
@@ -95,25 +87,24 @@ def run_to_end(args: list, log: Path) -> str:
     return done.stdout
 
 
+def wait_until(ready, proc: subprocess.Popen, log: Path, point: str, deadline: float) -> None:
+    """Until `ready()`; the test fails where the command `proc` (its stderr in `log`) ends
+    first, or time.monotonic() passes `deadline` first."""
+    while not ready():
+        if proc.poll() is not None:
+            pytest.fail(f"it ended before {point}:\n{log.read_text()[-2000:]}")
+        if time.monotonic() > deadline:
+            pytest.fail(f"{point} was not reached in time")
+        time.sleep(0.01)
+
+
 def run_until_killed(args: list, ready, log: Path) -> None:
     """Start the command, SIGKILL its whole process group once `ready()`, wait until
     every process of the group is gone."""
-    with log.open("w") as err:
-        proc = subprocess.Popen(
-            command(*args),
-            stdout=subprocess.DEVNULL,
-            stderr=err,
-            env=environment(),
-            start_new_session=True,
-        )
+    proc = start(args, log)
     deadline = time.monotonic() + DEADLINE_S
     try:
-        while not ready():
-            if proc.poll() is not None:
-                pytest.fail(f"it ended before the kill point:\n{log.read_text()[-2000:]}")
-            if time.monotonic() > deadline:
-                pytest.fail("the kill point was not reached in time")
-            time.sleep(0.01)
+        wait_until(ready, proc, log, "the kill point", deadline)
     finally:
         try:
             os.killpg(proc.pid, signal.SIGKILL)
@@ -127,6 +118,21 @@ def run_until_killed(args: list, ready, log: Path) -> None:
             return
         time.sleep(0.01)
     pytest.fail("processes of the killed command are still running")
+
+
+def checkpointed_and_went_on(out: Path, logs: int):
+    """A `ready` for the training into `out`: true once `out` holds a checkpoint and
+    `logs` more episode logs than at the first call that saw it."""
+    seen: dict[str, int] = {}
+
+    def ready() -> bool:
+        if not (out / "checkpoint.pt").is_file():
+            return False
+        logged = len(list((out / "logs").rglob("*.mcap")))
+        seen.setdefault("at_checkpoint", logged)
+        return logged >= seen["at_checkpoint"] + logs
+
+    return ready
 
 
 def plain(value):
@@ -198,16 +204,8 @@ def trainings(tmp_path_factory) -> tuple[Path, Path, str]:
     root = tmp_path_factory.mktemp("kill-train")
     whole, killed = root / "run-a", root / "run-b"  # names of one length: see the logs' bytes
     run_to_end([*TRAIN, "--out", whole], root / "whole.err")
-    seen: dict[str, int] = {}
-
-    def checkpointed_and_went_on() -> bool:
-        if not (killed / "checkpoint.pt").is_file():
-            return False
-        logged = len(list((killed / "logs").rglob("*.mcap")))
-        seen.setdefault("at_checkpoint", logged)
-        return logged >= seen["at_checkpoint"] + 4
-
-    run_until_killed([*TRAIN, "--out", killed], checkpointed_and_went_on, root / "killed.err")
+    went_on = checkpointed_and_went_on(killed, 4)
+    run_until_killed([*TRAIN, "--out", killed], went_on, root / "killed.err")
     assert not (killed / "summary.json").exists(), "killed too late: it had finished"
     assert len(mcap_files(killed)) < len(mcap_files(whole))
     rerun = run_to_end([*TRAIN, "--out", killed], root / "rerun.err")
@@ -303,22 +301,10 @@ def run_until_signalled(args: list, ready, log: Path, signum: int, group: bool) 
     """Start the command, send `signum` once `ready()` (to its whole process group, as a
     terminal's Ctrl-C does, or to the command's process alone, as a scheduler may), and
     return its exit status."""
-    with log.open("w") as err:
-        proc = subprocess.Popen(
-            command(*args),
-            stdout=subprocess.DEVNULL,
-            stderr=err,
-            env=environment(),
-            start_new_session=True,
-        )
+    proc = start(args, log)
     deadline = time.monotonic() + DEADLINE_S
     try:
-        while not ready():
-            if proc.poll() is not None:
-                pytest.fail(f"it ended before the signal:\n{log.read_text()[-2000:]}")
-            if time.monotonic() > deadline:
-                pytest.fail("the signal point was not reached in time")
-            time.sleep(0.01)
+        wait_until(ready, proc, log, "the signal point", deadline)
         (os.killpg if group else os.kill)(proc.pid, signum)
         return proc.wait(timeout=DEADLINE_S)
     finally:
@@ -348,18 +334,9 @@ def test_a_training_stopped_by_a_signal_checkpoints_and_resumes_exactly(
     files of an uninterrupted run."""
     whole = trainings[0]
     out = whole.parent / name
-    seen: dict[str, int] = {}
-
-    def checkpointed_and_went_on() -> bool:
-        if not (out / "checkpoint.pt").is_file():
-            return False
-        logged = len(list((out / "logs").rglob("*.mcap")))
-        seen.setdefault("at_checkpoint", logged)
-        return logged >= seen["at_checkpoint"] + 2
-
     log = whole.parent / f"{name}.err"
     status = run_until_signalled(
-        [*TRAIN, "--out", out], checkpointed_and_went_on, log, signum, group
+        [*TRAIN, "--out", out], checkpointed_and_went_on(out, 2), log, signum, group
     )
     assert status == 128 + signum, log.read_text()[-2000:]
     assert_one_line(log, signum, out / "checkpoint.pt")

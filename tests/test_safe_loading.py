@@ -12,12 +12,12 @@ from __future__ import annotations
 import collections
 import os
 import shlex
-import shutil
 from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
+from cli_helpers import error_of
 from tiny import TINY
 
 from crs_mujoco.cli import main
@@ -36,26 +36,11 @@ class Payload:
         return (os.system, (f"touch {shlex.quote(str(self.marker))}",))
 
 
-def error_of(argv: list) -> str:
-    try:
-        result = main([str(a) for a in argv])
-    except SystemExit as stop:
-        return str(stop.code)
-    pytest.fail(f"accepted (returned {result!r}) instead of a one-line error")
-
-
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory) -> Path:
     """A finished tiny run. Read only: copy it to change it."""
     out = tmp_path_factory.mktemp("trained") / "run"
     main([*TRAIN, "--out", str(out)])
-    return out
-
-
-@pytest.fixture()
-def run_copy(trained, tmp_path) -> Path:
-    out = tmp_path / "run"
-    shutil.copytree(trained, out)
     return out
 
 
