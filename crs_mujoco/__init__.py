@@ -4,11 +4,13 @@ The paper's grid rules (docs/rules.md) over a MuJoCo arena: `EnvConfig` configur
 game, `BatchedPursuit` steps many games in one MuJoCo model, and `PursuitEnv` is the
 PettingZoo `ParallelEnv` over one of them, built as PettingZoo's own envs are by
 `parallel_env(**kwargs)`, `env(**kwargs)` (AEC) and `raw_env(**kwargs)` (AEC, unwrapped).
+`torchrl_env(num_envs, device="cpu", fixed=None, **kwargs)` is the TorchRL `EnvBase` over
+a `BatchedPursuit` of `num_envs` envs (docs/env.md: TorchRL).
 
 | layer                     | what lives there                                              |
 |---------------------------|---------------------------------------------------------------|
 | `crs_mujoco.game`         | the pure rules: config, moves, sensor, masks, rewards, core step |
-| `crs_mujoco.sim`          | MuJoCo: MJCF composition and tiling (`sim.mjcf`), the dynamics behind one seam (`sim.dynamics`: `sim.grid`, `sim.physical`), `BatchedPursuit`, the PettingZoo env |
+| `crs_mujoco.sim`          | MuJoCo: MJCF composition and tiling (`sim.mjcf`), the dynamics behind one seam (`sim.dynamics`: `sim.grid`, `sim.physical`), `BatchedPursuit`, the PettingZoo env, the TorchRL env |
 | `crs_mujoco.learn`        | the learner protocol, CRS-DQN, the lockstep trainer           |
 | `crs_mujoco.record`       | episode traces, MCAP logs, offscreen videos                   |
 | `crs_mujoco.experiments`  | presets, run folders, sweeps, rollouts                        |
@@ -26,6 +28,9 @@ __version__ = "0.2.0"
 _PETTINGZOO_NAMES = ("PursuitEnv", "parallel_env", "env", "raw_env")
 """Exported from `crs_mujoco.sim.pettingzoo`, imported only when asked for (PettingZoo is
 an optional extra)."""
+_TORCHRL_NAMES = ("PursuitTorchEnv", "torchrl_env")
+"""Exported from `crs_mujoco.sim.torchrl`, imported only when asked for (TorchRL is an
+optional dependency, in the `test` extra)."""
 
 
 def __getattr__(name: str):
@@ -39,6 +44,16 @@ def __getattr__(name: str):
                 f"{name} needs PettingZoo and Gymnasium: pip install 'crs-mujoco[pettingzoo]'"
             ) from err
         return getattr(pettingzoo, name)
+    if name in _TORCHRL_NAMES:
+        try:
+            from crs_mujoco.sim import torchrl
+        except ModuleNotFoundError as err:
+            if err.name not in ("torchrl", "tensordict"):
+                raise
+            raise ImportError(
+                f"{name} needs TorchRL and TensorDict: pip install 'crs-mujoco[test]'"
+            ) from err
+        return getattr(torchrl, name)
     raise AttributeError(f"module 'crs_mujoco' has no attribute {name!r}")
 
 
@@ -52,8 +67,10 @@ __all__ = [
     "BatchedPursuit",
     "EnvConfig",
     "PursuitEnv",
+    "PursuitTorchEnv",
     "StepResult",
     "env",
     "parallel_env",
     "raw_env",
+    "torchrl_env",
 ]

@@ -7,7 +7,7 @@ arrow between two modules). The layers, bottom first:
 |---------------------------|--------------------------------------------------------------|
 | `files`, `resources`      | nothing of the package                                       |
 | `game`                    | `resources` (the obstacle maps' names)                       |
-| `sim`                     | `game`, `resources`; `sim.pettingzoo` also `record` (its `render()` draws with the videos' renderer) |
+| `sim`                     | `game`, `resources`; `sim.pettingzoo` also `record` (its `render()` draws with the videos' renderer); `sim.torchrl` also `experiments` (a side it plays from a run's `policy.pt`, `experiments.policy_side`) |
 | `record`                  | `game`, `sim`, `files`, `resources`                          |
 | `learn`                   | `game`, `sim`                                                |
 | `experiments`             | `game`, `sim`, `learn`, `record`, `files`, `resources`       |
@@ -33,7 +33,10 @@ ALLOWED = {
     "experiments": {"game", "sim", "learn", "record", "files", "resources"},
     "cli": {"game", "sim", "learn", "record", "experiments", "files", "resources"},
 }
-EXCEPTIONS = {("crs_mujoco.sim.pettingzoo", "record")}
+EXCEPTIONS = {("crs_mujoco.sim.pettingzoo", "record"), ("crs_mujoco.sim.torchrl", "experiments")}
+"""The arrows up, both lazy imports of one feature: the PettingZoo env's `render()` draws
+with the videos' renderer, and the TorchRL env plays a fixed side from a run's
+`policy.pt` (read by the checkpoints' safe loader, acted by the learner's networks)."""
 
 
 def _modules() -> dict[str, Path]:

@@ -320,6 +320,31 @@ class BatchedPursuit:
         self.episode = np.asarray(columns["episode"], dtype=np.int64)
         return self._start()
 
+    def reset_envs(self, where) -> tuple[Observation, dict]:
+        """Start the next episode (e + 1 of its own stream) of each env where `where`
+        ((B,) bool) holds, exactly as the autoreset starts it after a finished episode;
+        the other envs go on untouched. Returns (observations, info) of the whole batch,
+        as `reset` does. For envs that restart per env (TorchRL's partial `_reset`): with
+        `autoreset=False`, stepping, then resetting the finished envs here, plays the
+        same episodes as `autoreset=True` with the same seeds and moves."""
+        state = self.state
+        mask = np.asarray(where)
+        if mask.shape != (self.num_envs,) or mask.dtype != bool:
+            raise ValueError(
+                f"reset_envs: where must be a bool array of shape ({self.num_envs},); "
+                f"got {mask.dtype} {mask.shape}"
+            )
+        if np.count_nonzero(mask):
+            envs = np.flatnonzero(mask)
+            self.episode[envs] += 1
+            fresh = self._fresh(envs)
+            fresh_obs = core.observe(self.params.take(envs), fresh)
+            self._state = core.reset_where(state, mask, fresh)
+            self._obs = _select(self.obs, mask, fresh_obs)
+            self._done = self._done & ~mask
+            self.dynamics.sync(self._state)
+        return self._obs, self._info_of(self._state, self._obs)
+
     def _per_env_ints(self, values: list) -> bool:
         """One non-negative integer per env."""
         return len(values) == self.num_envs and all(
