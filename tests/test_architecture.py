@@ -11,6 +11,7 @@ arrow between two modules). The layers, bottom first:
 | `record`                  | `game`, `sim`, `files`, `resources`                          |
 | `learn`                   | `game`, `sim`                                                |
 | `experiments`             | `game`, `sim`, `learn`, `record`, `files`, `resources`       |
+| `benchmarl`               | `game`, `sim` (BenchMARL's task over the TorchRL env, `sim.torchrl`) |
 | `cli`                     | everything                                                   |
 | `analysis` (outside)      | `crs_mujoco.files`, `crs_mujoco.experiments.grid` (setting names) |
 """
@@ -31,6 +32,7 @@ ALLOWED = {
     "record": {"game", "sim", "files", "resources"},
     "learn": {"game", "sim"},
     "experiments": {"game", "sim", "learn", "record", "files", "resources"},
+    "benchmarl": {"game", "sim"},
     "cli": {"game", "sim", "learn", "record", "experiments", "files", "resources"},
 }
 EXCEPTIONS = {("crs_mujoco.sim.pettingzoo", "record"), ("crs_mujoco.sim.torchrl", "experiments")}
