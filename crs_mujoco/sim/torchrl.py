@@ -404,7 +404,7 @@ class PursuitTorchEnv(EnvBase):
         """`EnvBase.step_and_maybe_reset` (what collectors and non-stop rollouts call),
         with the same results, less TorchRL's generic partial reset: the envs that
         finished are already restarted, so the next root is their start where they
-        finished (actions zeroed there, as TorchRL pads them) and the step's `"next"`
+        finished (actions zeroed there, as TorchRL's partial reset pads them) and the step's `"next"`
         elsewhere. (Under a `TransformedEnv` TorchRL's own path runs: the same data.)"""
         if tensordict.device != self.device:
             tensordict = tensordict.to(self.device)
@@ -415,6 +415,8 @@ class PursuitTorchEnv(EnvBase):
             self._restarted = np.zeros_like(self._restarted)
             # the groups' info is the step's: it holds the episodes that just ended
             tensordict_.update(self._restart_output(info=False))
+            if where.all():  # TorchRL's whole reset keeps the actions, a partial one pads
+                return tensordict, tensordict_
             for name in self.groups:
                 key = (name, "action")
                 action = tensordict_.get(key, None)
@@ -432,7 +434,11 @@ class PursuitTorchEnv(EnvBase):
             )
         moves = {}
         for name in self.groups:
-            action = tensordict.get((name, "action"))
+            action = tensordict.get((name, "action"), None)
+            if action is None:
+                raise KeyError(
+                    f"the step needs the groups' actions: ({name!r}, 'action') is missing"
+                )
             moves[name] = (action if self._cpu else action.cpu()).numpy()
         for name, side in self.fixed.items():
             moves[name] = side.moves(core.obs)
