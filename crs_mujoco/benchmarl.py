@@ -64,8 +64,9 @@ from tensordict import TensorDictBase
 from torchrl.data import Composite
 from torchrl.envs import EnvBase
 
+from crs_mujoco.game.config import EnvConfig
 from crs_mujoco.game.sides import SIDES
-from crs_mujoco.sim.torchrl import PursuitTorchEnv, torchrl_env
+from crs_mujoco.sim.torchrl import PursuitTorchEnv, fixed_side, torchrl_env
 
 ALGORITHMS: dict[str, type[AlgorithmConfig]] = {
     "mappo": MappoConfig,
@@ -207,8 +208,17 @@ def task(
         opponent = "rule" if opponent is None else opponent
         if isinstance(opponent, os.PathLike):
             opponent = os.fspath(opponent)
+    known = [f.name for f in dataclasses.fields(EnvConfig)]
+    unknown = [k for k in fields if k not in known]
+    if unknown:
+        raise TypeError(
+            f"task() got unknown keyword argument(s) {unknown}; allowed: learn, opponent and "
+            f"the EnvConfig fields {known}"
+        )
+    config = EnvConfig(**fields)  # its checks of the values, without building a model
     out = PursuitTask(config={"learn": learn, "opponent": opponent, "fields": dict(fields)})
-    out.env(num_envs=1)  # the env's own checks: unknown fields, bad values, the opponent
+    for side, policy in out.fixed.items():
+        fixed_side(side, policy, config)  # the env's check of the opponent
     return out
 
 
@@ -312,8 +322,9 @@ def experiment(
     callbacks: list[Callback] | tuple[Callback, ...] = (),
 ) -> Experiment:
     """BenchMARL's `Experiment` of `task` under `algorithm` (a name, a config, or one per
-    group), `config` (default: `experiment_config()`), BenchMARL's default MLP for the
-    policy and the critic unless given, and `EpisodeOutcomes` before `callbacks`."""
+    group), `config` (default: `experiment_config()`; its save_folder is made if missing),
+    BenchMARL's default MLP for the policy and the critic unless given, and
+    `EpisodeOutcomes` before `callbacks`."""
     if not isinstance(task, PursuitTask):
         raise TypeError(f"task={task!r} is invalid: expected a crs_mujoco.benchmarl.task(...)")
     algo = algorithm_config(algorithm)
@@ -324,13 +335,16 @@ def experiment(
                 f"algorithm names the groups {sorted(algo.algorithm_configs_map)}, the task "
                 f"has {sorted(groups)} (learn={task.config['learn']!r})"
             )
+    config = config if config is not None else experiment_config()
+    if config.save_folder is not None:  # BenchMARL makes only the experiment's own folder
+        Path(config.save_folder).mkdir(parents=True, exist_ok=True)
     return Experiment(
         task=task,
         algorithm_config=algo,
         model_config=model if model is not None else MlpConfig.get_from_yaml(),
         critic_model_config=critic_model,
         seed=seed,
-        config=config if config is not None else experiment_config(),
+        config=config,
         callbacks=[EpisodeOutcomes(), *callbacks],
     )
 

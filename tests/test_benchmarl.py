@@ -228,6 +228,40 @@ def test_both_sides_learn_at_once(tmp_path, algorithm):
         assert type(losses["evader"]).__name__ == "DQNLoss"
 
 
+def test_physical_dynamics_the_channel_and_heterogeneous_teams_train(tmp_path):
+    fields = {
+        **TINY,
+        "dynamics": "physical",
+        "n_pursuers": 3,
+        "n_evaders": 2,
+        "rc": (6.0, 8.0, 10.0),
+        "tau_dist": "uniform",
+        "tau_max": 5,
+        "packet_loss": 0.2,
+    }
+    experiment, watch, changed, logs = run(
+        tmp_path / "new", cb.task(learn="both", **fields), "mappo"
+    )
+    assert experiment.group_map == {
+        "pursuer": ["pursuer_0", "pursuer_1", "pursuer_2"],
+        "evader": ["evader_0", "evader_1"],
+    }
+    assert changed == {"pursuer": True, "evader": True}
+    assert_logged(logs, ["pursuer", "evader"])
+    assert watch.picked_masked == {"pursuer": 0, "evader": 0}
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="torch sees no CUDA device")
+def test_an_experiment_runs_on_cuda(tmp_path):
+    config = tiny_config(
+        tmp_path, sampling_device="cuda", train_device="cuda", buffer_device="cuda"
+    )
+    experiment = cb.experiment(cb.task(**TINY), "mappo", config=config)
+    experiment.run()
+    assert experiment.test_env.device.type == "cuda"
+    assert cb.scalars(experiment)["eval_episode_count"][-1][1] > 0
+
+
 def test_the_state_reaches_the_mixer_and_the_centralised_critic(tmp_path):
     task = cb.task(**TINY)
     env = task.env(num_envs=2)
@@ -301,8 +335,14 @@ def test_bad_arguments_are_refused_naming_them(tmp_path):
         cb.task(learn="hunter")
     with pytest.raises(ValueError, match=r"opponent='rule' with learn='both' is invalid"):
         cb.task(learn="both", opponent="rule")
-    with pytest.raises(TypeError, match="unknown keyword argument"):
+    with pytest.raises(TypeError, match=r"task\(\) got unknown keyword argument\(s\) \['arena'\]"):
         cb.task(arena=(10, 10))
+    with pytest.raises(ValueError, match="max_steps"):
+        cb.task(max_steps=0)
+    with pytest.raises(ValueError, match=r"fixed\['evader'\]='greedy' is invalid"):
+        cb.task(opponent="greedy")
+    with pytest.raises(ValueError, match=r"fixed\['pursuer'\]=.*there is no such file"):
+        cb.task(learn="evader", opponent=tmp_path / "policy.pt")
     with pytest.raises(ValueError, match=r"algorithm='ppo' is invalid: expected one of"):
         cb.algorithm_config("ppo")
     with pytest.raises(ValueError, match="all on-policy .* or all off-policy"):
