@@ -56,8 +56,8 @@ def test_the_env_has_the_extras_pins():
 
 def test_torchrls_cpp_extension_loads_with_this_torch():
     """torchrl's C++ extension (prioritized replay buffers) is built against one torch; under
-    another it fails to import (an undefined symbol) and torchrl only warns when it is used."""
-    import torch
+    another (torch 2.16) it fails to import (an undefined symbol) while `import torchrl`
+    succeeds, and a prioritized replay buffer raises a RuntimeError."""
     import torchrl._torchrl  # noqa: F401  (an ImportError here is the failure)
     from torchrl.data import LazyTensorStorage, PrioritizedReplayBuffer
 
