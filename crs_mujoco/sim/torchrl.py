@@ -158,6 +158,27 @@ def _new_td(source: dict, batch_size: tuple, device: torch.device | None = None)
     return TensorDict(source, batch_size=batch_size, device=device)
 
 
+_EPISODE_DTYPES = (
+    ("outcome", torch.int64),
+    ("steps", torch.int64),
+    ("success", torch.bool),
+    ("evader_exit", torch.bool),
+)
+
+
+class _Live:
+    """What changes from step to step (kept off the `EnvBase`, whose attribute setter
+    checks every assignment)."""
+
+    def __init__(self, B: int) -> None:
+        self.restarted = np.zeros(B, dtype=bool)
+        """Envs whose episode ended in the last step and that the core already restarted:
+        their reset hands out the new episode's start."""
+        self.held = np.zeros((B, len(INFO_KEYS)), dtype=np.float32)
+        """(B, K) the `INFO_KEYS` of each env's last finished episode; replaced, never
+        written, once an output shares it."""
+
+
 def _no_episode(B: int) -> dict[str, np.ndarray]:
     """`("episode", ...)` of a step that ended no episode (and of a reset)."""
     return {
@@ -210,10 +231,7 @@ class PursuitTorchEnv(EnvBase):
         self._seed: int | None = None
         self._pending_seed = False
         self._started = False
-        self._restarted = np.zeros(B, dtype=bool)
-        """Envs whose episode ended in the last step and that the core already restarted:
-        their reset hands out the new episode's start."""
-        self._held = np.zeros((B, len(INFO_KEYS)), dtype=np.float32)
+        self._live = _Live(B)
         self._make_specs()
 
     # -- specs ------------------------------------------------------------------------
@@ -316,7 +334,7 @@ class PursuitTorchEnv(EnvBase):
         is the output's own (made for it, never written again), so the tensors share its
         memory (`torch.from_numpy`)."""
         B = self.batch_size[0]
-        held = self._held
+        held = self._live.held
         out: dict[str, Any] = {}
         for name, N in self._agents.items():
             group = {
@@ -388,14 +406,14 @@ class PursuitTorchEnv(EnvBase):
             self.core.reset(seed=seed)
             self._started = True
             self._pending_seed = False
-            self._restarted[:] = False
-            self._held = np.zeros_like(self._held)
+            self._live = _Live(B)
             self._seed_fixed_sides()
         else:
-            again = wanted & ~self._restarted  # still playing: start their next episode
+            live = self._live
+            again = wanted & ~live.restarted  # still playing: start their next episode
             if np.count_nonzero(again):
                 self.core.reset_envs(again)
-            self._restarted &= ~wanted
+            live.restarted = live.restarted & ~wanted
         return self._restart_output()
 
     def step_and_maybe_reset(
@@ -410,24 +428,44 @@ class PursuitTorchEnv(EnvBase):
             tensordict = tensordict.to(self.device)
         tensordict = self.step(tensordict)
         tensordict_ = self._step_mdp(tensordict)
-        if np.count_nonzero(self._restarted):
-            where = torch.from_numpy(self._restarted).to(self.device)
-            self._restarted = np.zeros_like(self._restarted)
-            # the groups' info is the step's: it holds the episodes that just ended
-            tensordict_.update(self._restart_output(info=False))
-            if where.all():  # TorchRL's whole reset keeps the actions, a partial one pads
-                return tensordict, tensordict_
-            for name in self.groups:
-                key = (name, "action")
-                action = tensordict_.get(key, None)
-                if action is not None:
-                    tensordict_.set(key, action.masked_fill(where[:, None], 0))
+        live = self._live
+        if np.count_nonzero(live.restarted):
+            where = live.restarted
+            live.restarted = np.zeros_like(where)
+            self._restart_into(tensordict_)
+            if not where.all():  # TorchRL's partial reset pads the actions with zeros
+                mask = torch.from_numpy(where[:, None]).to(self.device)
+                for name in self.groups:
+                    key = (name, "action")
+                    action = tensordict_.get(key, None)
+                    if action is not None:
+                        tensordict_.set(key, action.masked_fill(mask, 0))
         return tensordict, tensordict_
 
+    def _restart_into(self, td: TensorDictBase) -> None:
+        """Write the restarted envs' starts into `td`, a root made by `step_mdp` of the
+        step that ended them: the observations, masks and state of every env as it is
+        now, not done, no episode (the groups' info is the step's: it holds the episodes
+        that just ended)."""
+        B, dev = self.batch_size[0], self.device
+        obs = self.core.obs
+        leaves = {"state": _tensor(self._state_vector(obs))}
+        for name in self.groups:
+            leaves[name, "observation"] = _tensor(getattr(obs, name))
+            leaves[name, "action_mask"] = _tensor(_as_bool(getattr(obs, f"{name}_mask")))
+        if not self._cpu:
+            leaves = {key: value.to(dev) for key, value in leaves.items()}
+        for key in ("done", "terminated", "truncated"):
+            leaves[key] = torch.zeros((B, 1), dtype=torch.bool, device=dev)
+        episode = {k: torch.zeros((B, 1), dtype=dtype, device=dev) for k, dtype in _EPISODE_DTYPES}
+        leaves["episode"] = _new_td(episode, (B,), dev)
+        for key, value in leaves.items():
+            td.set(key, value)
+
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
-        core = self.core
-        if np.count_nonzero(self._restarted):
-            b = int(np.flatnonzero(self._restarted)[0])
+        core, live = self.core, self._live
+        if np.count_nonzero(live.restarted):
+            b = int(np.flatnonzero(live.restarted)[0])
             raise RuntimeError(
                 f"env {b}'s episode ended in the last step: reset it (a '_reset' mask, as "
                 "step_and_maybe_reset sends) before stepping again"
@@ -461,12 +499,12 @@ class PursuitTorchEnv(EnvBase):
             ended = np.stack(
                 [info["success"], info["episode_steps"], info["evader_exit"]], axis=1
             ).astype(np.float32)
-            held = self._held.copy()  # a new array: earlier outputs share the old one
+            held = live.held.copy()  # a new array: earlier outputs share the old one
             held[done, :3] = ended[done]
             held[done, 3] += 1.0
-            self._held = held
+            live.held = held
             core.reset_envs(done)
-            self._restarted = done.copy()
+            live.restarted = done.copy()
         rewards = {"pursuer": result.pursuer_reward, "evader": result.evader_reward}
         return self._output(
             result.final_obs,
