@@ -217,28 +217,44 @@ def main(argv=None) -> dict:
         data["machine"]["torchrl"] = torchrl.__version__
     except ImportError:
         pass
+    info = data["machine"]
     lines = [
-        f"env-steps/s at {n} envs, {args.moves} moves, TorchRL env on {args.device} "
-        f"(median of {repeats}, {steps} steps each)",
-        f"  BatchedPursuit (its own rate)        {fmt_rate(median['batched']):>12}",
+        "## The TorchRL env against BatchedPursuit",
+        "",
+        f"machine: {info['cpu_count']} CPUs, {info['cpu_model']}; python {info['python']}, "
+        f"numpy {info['numpy']}, mujoco {info['mujoco']}, torch {info['torch']}, torchrl "
+        f"{info.get('torchrl')}; crs_mujoco at {info['git']}; load average at start "
+        f"{info['loadavg_start']}",
+        f"EnvConfig(), {n} envs, {args.moves} moves, the TorchRL env on {args.device}; median "
+        f"of {repeats} interleaved repeats of {steps} steps",
+        "",
+        "| benchmark | env-steps/s | of BatchedPursuit's | per repeat |",
+        "|---|---:|---:|---:|",
+        f"| BatchedPursuit, `step` (autoreset) | {fmt_rate(median['batched'])} | 1.00x | |",
     ]
     for name, label in (
-        ("torchrl", "TorchRL env, step_and_maybe_reset"),
-        ("torchrl_transformed", "TorchRL env in a TransformedEnv"),
+        ("torchrl", "TorchRL env, `step_and_maybe_reset`"),
+        ("torchrl_transformed", "TorchRL env in a `TransformedEnv` (TorchRL's generic path)"),
     ):
         r = ratios[name]
         lines.append(
-            f"  {label:<36} {fmt_rate(median[name]):>12}   {r['of_medians']:.2f}x "
-            f"(repeats {r['per_repeat_min']:.2f}-{r['per_repeat_max']:.2f})"
+            f"| {label} | {fmt_rate(median[name])} | {r['of_medians']:.2f}x | "
+            f"{r['per_repeat_min']:.2f}-{r['per_repeat_max']:.2f}x |"
         )
     if "pettingzoo_wrapper" in median:
         pz = median["pettingzoo_wrapper"]
         lines.append(
-            f"  PettingZooWrapper (one game)         {fmt_rate(pz):>12}   "
-            f"{pz / median['batched']:.4f}x"
+            f"| `PettingZooWrapper` over `parallel_env()` (one game) | {fmt_rate(pz)} | "
+            f"{pz / median['batched']:.4f}x | |"
         )
     ok = ratios["torchrl"]["of_medians"] >= TARGET
-    lines.append(f"  target >= {TARGET}x of BatchedPursuit: {verdict(ok)}")
+    lines += [
+        "",
+        "| target | measured | result |",
+        "|---|---|---|",
+        f"| the TorchRL env >= {TARGET}x BatchedPursuit's rate | "
+        f"{ratios['torchrl']['of_medians']:.2f}x | {verdict(ok)} |",
+    ]
     if args.profile:
         base, env = make_torchrl(config, n, args.device, False)
         td = env.reset(seed=0)

@@ -19,7 +19,8 @@ torch = pytest.importorskip("torch")
 pytest.importorskip("torchrl")
 
 from tensordict import TensorDict  # noqa: E402
-from torchrl.envs import TransformedEnv  # noqa: E402
+from torchrl.envs import Compose, TransformedEnv  # noqa: E402
+from torchrl.envs.transforms import ActionMask  # noqa: E402
 from torchrl.envs.utils import check_env_specs  # noqa: E402
 
 import crs_mujoco  # noqa: E402
@@ -57,6 +58,21 @@ FIXED = {
 @pytest.mark.parametrize("name", list(CONFIGS))
 def test_check_env_specs_passes(name):
     check_env_specs(crs_mujoco.torchrl_env(num_envs=4, **CONFIGS[name]), seed=0)
+
+
+def test_check_env_specs_passes_when_rollouts_stop_at_a_done_and_when_they_go_on():
+    check_env_specs(crs_mujoco.torchrl_env(num_envs=4, **SMALL), seed=0, break_when_any_done="both")
+
+
+def test_torchrls_action_mask_transform_keeps_random_moves_legal_under_invalid_moves_error():
+    """TorchRL's `ActionMask` on each group's keys: `check_env_specs` and random rollouts
+    of the action specs then never make a move the masks forbid."""
+    base = crs_mujoco.torchrl_env(num_envs=4, invalid_moves="error", **SMALL)
+    masks = [ActionMask(action_key=(g, "action"), mask_key=(g, "action_mask")) for g in SIDES]
+    env = TransformedEnv(base, Compose(*masks))
+    check_env_specs(env, seed=0)
+    td = env.rollout(60, break_when_any_done=False)
+    assert td["next", "done"].sum() > 4
 
 
 @pytest.mark.parametrize("name", list(FIXED))
@@ -312,6 +328,16 @@ def test_moves_drawn_from_the_masks_never_raise_under_invalid_moves_error(fixed)
         for group in env.groups:
             td.set((group, "action"), _legal(td[group, "action_mask"], rng))
         _, td = env.step_and_maybe_reset(td)
+
+
+def test_a_partial_step_is_refused():
+    env = crs_mujoco.torchrl_env(num_envs=2)
+    td = env.reset(seed=0)
+    td.set(("pursuer", "action"), torch.full((2, 2), HOVER))
+    td.set(("evader", "action"), torch.full((2, 1), HOVER))
+    td.set("_step", torch.tensor([[True], [False]]))
+    with pytest.raises(ValueError, match="partial step"):
+        env.step(td)
 
 
 def test_an_out_of_range_action_names_the_key():

@@ -426,7 +426,14 @@ class PursuitTorchEnv(EnvBase):
         elsewhere. (Under a `TransformedEnv` TorchRL's own path runs: the same data.)"""
         if tensordict.device != self.device:
             tensordict = tensordict.to(self.device)
-        tensordict = self.step(tensordict)
+        keys = tensordict.keys()
+        if self.run_type_checks or "_step" in keys or "next" in keys:
+            tensordict = self.step(tensordict)  # TorchRL's checks, partial steps, a preset "next"
+        else:
+            # `_step`'s output is complete (every done key, rewards (B, N, 1): what
+            # `EnvBase.step`'s post-processing would add or reshape), so it is set as is
+            self._assert_tensordict_shape(tensordict)
+            tensordict.set("next", self._step(tensordict))
         tensordict_ = self._step_mdp(tensordict)
         live = self._live
         if np.count_nonzero(live.restarted):
@@ -464,6 +471,12 @@ class PursuitTorchEnv(EnvBase):
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         core, live = self.core, self._live
+        partial = tensordict.get("_step", None)
+        if partial is not None and not bool(partial.all()):
+            raise ValueError(
+                "a partial step ('_step' mask) is not supported: every env of the batch steps "
+                "at once (give the envs not to move hover moves)"
+            )
         if np.count_nonzero(live.restarted):
             b = int(np.flatnonzero(live.restarted)[0])
             raise RuntimeError(
@@ -493,7 +506,7 @@ class PursuitTorchEnv(EnvBase):
             episode = {
                 "outcome": info["outcome"].astype(np.int64),
                 "steps": np.where(done, info["episode_steps"], 0),
-                "success": info["success"].copy(),
+                "success": info["success"],  # the step's own array: never written again
                 "evader_exit": info["evader_exit"] & done,
             }
             ended = np.stack(
