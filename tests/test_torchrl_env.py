@@ -646,3 +646,22 @@ def test_a_torchrl_env_is_a_tensordict_consumer():
     td = env.reset(seed=0)
     assert isinstance(td, TensorDict) and td.batch_size == torch.Size([3])
     assert "_reset" not in td.keys()
+
+
+def test_the_throughput_benchmark_runs_the_same_moves_and_reports_the_ratio(capsys):
+    """benchmarks/torchrl_throughput.py at a tiny size: every benchmark measured, the
+    ratio to BatchedPursuit's rate reported (the figures themselves are docs/performance.md's)."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parent.parent / "benchmarks" / "torchrl_throughput.py"
+    spec = importlib.util.spec_from_file_location("bench_torchrl_throughput", path)
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    with pytest.raises(SystemExit):
+        bench.parse_args(["--envs", "0"])
+    assert "--envs" in capsys.readouterr().err
+    data = bench.main(["--quick", "--envs", "8", "--moves", "rule", "--no-pettingzoo"])
+    assert set(data["median"]) == {"batched", "torchrl", "torchrl_transformed"}
+    assert data["ratio_to_batched"]["torchrl"]["of_medians"] > 0
+    assert "| the TorchRL env >= 0.8x" in capsys.readouterr().out

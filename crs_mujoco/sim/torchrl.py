@@ -18,10 +18,15 @@ group's agents, docs/env.md: TorchRL):
 | `("episode", key)`                   | (B, 1)                | the step's episode: `outcome` int64 (`OUTCOME_NAMES`), `steps` int64, `success`, `evader_exit` bool; meaningful where done |
 
 Groups are `"pursuer"` and `"evader"`; a side named in `fixed` ("rule", "random", or a
-run's `policy.pt`) is played inside the env and has no keys. Episodes restart per env:
-`_reset` with a `"_reset"` mask starts the next episode of each chosen env in its own
-seed stream (`BatchedPursuit.reset_envs`), so a rollout equals `BatchedPursuit`'s with
-autoreset on the same seeds and moves.
+run's `policy.pt`) is played inside the env and has no keys. Agents out of play stay in
+the tensors (hover-only mask, reward 0). Episodes restart per env: a step restarts the
+envs it finished as `BatchedPursuit`'s autoreset would (`BatchedPursuit.reset_envs`),
+their `"next"` holding the finished episode's end, and TorchRL's reset of them (the
+`"_reset"` mask) hands out the new episode's start; a reset of an env still playing
+starts its next episode. So a rollout equals `BatchedPursuit`'s with autoreset on the
+same seeds and moves. `step_and_maybe_reset` (collectors, non-stop rollouts) does the
+same without TorchRL's generic partial reset. Seeds: `set_seed(s)` or `reset(seed=s)`
+start `BatchedPursuit.reset(seed=s)`'s streams (docs/env.md: TorchRL).
 """
 
 from __future__ import annotations
@@ -158,14 +163,6 @@ def _new_td(source: dict, batch_size: tuple, device: torch.device | None = None)
     return TensorDict(source, batch_size=batch_size, device=device)
 
 
-_EPISODE_DTYPES = (
-    ("outcome", torch.int64),
-    ("steps", torch.int64),
-    ("success", torch.bool),
-    ("evader_exit", torch.bool),
-)
-
-
 class _Live:
     """What changes from step to step (kept off the `EnvBase`, whose attribute setter
     checks every assignment)."""
@@ -181,12 +178,8 @@ class _Live:
 
 def _no_episode(B: int) -> dict[str, np.ndarray]:
     """`("episode", ...)` of a step that ended no episode (and of a reset)."""
-    return {
-        "outcome": np.zeros(B, dtype=np.int64),
-        "steps": np.zeros(B, dtype=np.int64),
-        "success": np.zeros(B, dtype=bool),
-        "evader_exit": np.zeros(B, dtype=bool),
-    }
+    dtypes = (np.int64, np.int64, bool, bool)  # EPISODE_KEYS'
+    return {k: np.zeros(B, dtype=dtype) for k, dtype in zip(EPISODE_KEYS, dtypes)}
 
 
 def _as_bool(mask: np.ndarray) -> np.ndarray:
@@ -223,9 +216,7 @@ class PursuitTorchEnv(EnvBase):
         """The groups exposed (pursuers first): the sides not played inside."""
         self.group_map = {name: SIDES[name].agent_ids(config) for name in self.groups}
         self._agents = {name: SIDES[name].count(config) for name in self.groups}
-        self._layout = state_layout(config)
-        self._state_dim = self._layout[-1][2]
-        self._scale = np.asarray(config.arena_size, dtype=np.float64)
+        self._state_dim = state_layout(config)[-1][2]
         self._max_steps = np.asarray(self.core.params.max_steps, dtype=np.float64)
         self._cpu = self.device.type == "cpu"
         self._seed: int | None = None
@@ -464,7 +455,7 @@ class PursuitTorchEnv(EnvBase):
             leaves = {key: value.to(dev) for key, value in leaves.items()}
         for key in ("done", "terminated", "truncated"):
             leaves[key] = torch.zeros((B, 1), dtype=torch.bool, device=dev)
-        episode = {k: torch.zeros((B, 1), dtype=dtype, device=dev) for k, dtype in _EPISODE_DTYPES}
+        episode = {k: _tensor(v[:, None]).to(dev) for k, v in _no_episode(B).items()}
         leaves["episode"] = _new_td(episode, (B,), dev)
         for key, value in leaves.items():
             td.set(key, value)
