@@ -33,7 +33,11 @@ class PolicySide:
     def __init__(self, path: str | Path, side: str, config: EnvConfig, run_index: int = 0) -> None:
         path = Path(path)
         stored = checkpoints.load(path, "cpu", "policy")
-        if not (isinstance(stored, dict) and {"run", "networks"} <= set(stored)):
+        if not (
+            isinstance(stored, dict)
+            and {"run", "networks"} <= set(stored)
+            and isinstance(stored["networks"], dict)
+        ):
             raise ValueError(f"{path} is not a policy file of crs-mujoco (no run and networks)")
         try:
             run = RunConfig.from_dict(stored["run"])
@@ -65,6 +69,8 @@ class PolicySide:
             self.learner.load_policy_state(stored["networks"][side])
         except ValueError as err:
             raise ValueError(f"{path}: its {side} {err}") from None
+        # CRS-DQN's ensemble (`learn.dqn.DQNLearner`): one member per run, or per run and
+        # agent without a shared network
         self.n_agents = self.spec.count(config)
         per = 1 if self.learner.shared else self.n_agents  # members of one run
         self.members = slice(run_index * per, (run_index + 1) * per)
