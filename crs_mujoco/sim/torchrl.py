@@ -198,8 +198,6 @@ class PursuitTorchEnv(EnvBase):
     an env still playing starts its next episode.
     """
 
-    batch_locked = True
-
     def __init__(
         self,
         config: EnvConfig,
