@@ -27,6 +27,7 @@ def load(name: str):
         "physics_layout",
         "render_throughput",
         "update_tiling",
+        "torchrl_throughput",
     ],
 )
 def test_benchmark_scripts_are_importable(name):
