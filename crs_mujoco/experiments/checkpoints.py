@@ -113,8 +113,10 @@ def _legacy_globals() -> list:
 def to_plain(obj: Any, at: str = "checkpoint") -> Any:
     """`obj` as tensors, dicts, lists, tuples and plain values (see the module docstring);
     a TypeError names the first thing (by its place, `at`) that has no plain form."""
-    if obj is None or isinstance(obj, (bool, int, float, complex, str, bytes, torch.Tensor)):
-        return obj
+    if obj is None or isinstance(
+        obj, (bool, int, float, complex, str, bytes, torch.Tensor, torch.Size, torch.device)
+    ):
+        return obj  # torch's weights_only unpickler builds sizes and devices too
     if isinstance(obj, np.ndarray) and obj.dtype == object:  # e.g. 128-bit seed entropy
         items = [to_plain(v, f"{at}[{i}]") for i, v in enumerate(obj.ravel().tolist())]
         return {OBJECTS: items, "shape": list(obj.shape)}

@@ -298,7 +298,7 @@ def expand(
                     sections["env"][field_name] = value
                 for axis, value in zip(axes, combo):
                     for (section, field_name), v in _assignments(axis, value).items():
-                        sections[section][field_name] = v
+                        preset_files.set_field(sections, section, field_name, v)
                 try:
                     cfg = preset_files.build_run(sections)
                 except (TypeError, ValueError) as err:

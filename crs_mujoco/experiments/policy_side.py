@@ -3,10 +3,11 @@ expose only the other side (`crs_mujoco.torchrl_env(fixed={"evader": "run/policy
 
 A run folder's `policy.pt` (`experiments.runs`) holds `{"run": RunConfig.to_dict(),
 "networks": {side: the learned side's networks}}`, one network per run (seed) of a
-CRS-DQN side ('crs-dqn' or 'dqn'). The side's agents play its first run's network
-(`run_index` 0: the run of its first seed), greedily over the moves the env's masks
-allow (a 'dqn' side trained without masks is held to the env's). The file is read by
-`checkpoints.load`, which runs no code the file names.
+CRS-DQN side ('crs-dqn' or 'dqn') or one actor per run of a BenchMARL side
+(`learn.actor`). The side's agents play its first run's network (`run_index` 0: the run
+of its first seed), greedily over the moves the env's masks allow (a 'dqn' side trained
+without masks is held to the env's). The file is read by `checkpoints.load`, which runs
+no code the file names.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from crs_mujoco.experiments import checkpoints
 from crs_mujoco.game.config import EnvConfig
 from crs_mujoco.game.core import Observation
 from crs_mujoco.game.sides import SIDES
+from crs_mujoco.learn.actor import ActorLearner
 from crs_mujoco.learn.run import LEARNED, RunConfig
 from crs_mujoco.learn.trainer import make_learner
 
@@ -69,9 +71,12 @@ class PolicySide:
             self.learner.load_policy_state(stored["networks"][side])
         except ValueError as err:
             raise ValueError(f"{path}: its {side} {err}") from None
+        self.run_index = run_index
+        self.n_agents = self.spec.count(config)
+        if isinstance(self.learner, ActorLearner):
+            return
         # CRS-DQN's ensemble (`learn.dqn.DQNLearner`): one member per run, or per run and
         # agent without a shared network
-        self.n_agents = self.spec.count(config)
         per = 1 if self.learner.shared else self.n_agents  # members of one run
         self.members = slice(run_index * per, (run_index + 1) * per)
 
@@ -80,6 +85,10 @@ class PolicySide:
 
     def moves(self, obs: Observation) -> np.ndarray:
         """(B, N) the network's best allowed moves."""
+        if isinstance(self.learner, ActorLearner):  # a BenchMARL side's actor
+            return self.learner.moves_of(
+                self.run_index, self.spec.observation(obs), self.spec.allowed(obs)
+            )
         vectors = torch.from_numpy(np.ascontiguousarray(self.spec.observation(obs)))
         allowed = torch.from_numpy(self.spec.allowed(obs))
         B, N, _ = vectors.shape

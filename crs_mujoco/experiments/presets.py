@@ -1,9 +1,11 @@
 """Presets and overrides: the one place that reads `train/*.toml` and parses `--set`.
 
-A preset is a small TOML file with the sections `[env]` (EnvConfig), `[dqn]` (DQNConfig)
-and `[run]` (RunConfig); a sweep grid has a `[grid]` section too. `--set` overrides
-are `[section.]field=value`: a bare field must belong to exactly one section, and the
-value is parsed as JSON where it can be (`rc=5`, `hidden=[32,32]`, `boundary=wall`).
+A preset is a small TOML file with the sections `[env]` (EnvConfig), `[dqn]` (DQNConfig),
+`[marl]` (MarlConfig: BenchMARL's algorithms) and `[run]` (RunConfig); a sweep grid has a
+`[grid]` section too. `--set` overrides are `[section.]field=value`: a bare field must
+belong to exactly one section, and the value is parsed as JSON where it can be (`rc=5`,
+`hidden=[32,32]`, `boundary=wall`). A key of one of MarlConfig's tables is
+`marl.TABLE.KEY` (`marl.experiment.lr=1e-4`).
 """
 
 from __future__ import annotations
@@ -17,10 +19,10 @@ from typing import Any
 
 from crs_mujoco import resources
 from crs_mujoco.game.config import EnvConfig
-from crs_mujoco.learn.config import DQNConfig
+from crs_mujoco.learn.config import MARL_TABLES, DQNConfig, MarlConfig
 from crs_mujoco.learn.run import RunConfig
 
-SECTIONS = {"env": EnvConfig, "dqn": DQNConfig, "run": RunConfig}
+SECTIONS = {"env": EnvConfig, "dqn": DQNConfig, "marl": MarlConfig, "run": RunConfig}
 """Preset section -> the config class its fields belong to."""
 GRID = "grid"
 """The section that makes a preset a sweep grid."""
@@ -112,6 +114,9 @@ def owner(key: str, sections: tuple[str, ...] = tuple(SECTIONS)) -> tuple[str, s
         section, name = key.split(".", 1)
         if section in sections and name in fields_of(section):
             return section, name
+        table, _, inner = name.partition(".")
+        if section == "marl" and section in sections and table in MARL_TABLES and inner:
+            return section, name  # a key of one of MarlConfig's tables
     else:
         owners = [s for s in sections if key in fields_of(s)]
         if len(owners) == 1:
@@ -173,10 +178,23 @@ def refuse_repeated_set(items: Sequence[str], sections: tuple[str, ...] = tuple(
         given.setdefault((section, name), (item, value))
 
 
+def set_field(sections: Sections, section: str, name: str, value: Any) -> None:
+    """Set `section.name` (`owner`'s pair) in preset sections: a field, or a key of one of
+    MarlConfig's tables (`experiment.lr`)."""
+    table, dot, key = name.partition(".")
+    if not dot:
+        sections[section][name] = value
+        return
+    current = sections[section].get(table, {})
+    if not isinstance(current, dict):
+        raise ValueError(f"--set {section}.{name}: {section}.{table} is not a table")
+    sections[section][table] = {**current, key: value}
+
+
 def apply_override(sections: Sections, item: str) -> tuple[str, str]:
     """Apply one `--set` item to preset sections; returns the (section, field) it set."""
     section, name, value = parse_override(item)
-    sections[section][name] = value
+    set_field(sections, section, name, value)
     return section, name
 
 
@@ -190,4 +208,5 @@ def build_run(sections: Sections) -> RunConfig:
             )
     env = EnvConfig.from_dict(sections["env"])
     dqn = DQNConfig.from_dict(sections["dqn"])
-    return RunConfig(env=env, dqn=dqn, **sections["run"])
+    marl = MarlConfig.from_dict(sections["marl"])
+    return RunConfig(env=env, dqn=dqn, marl=marl, **sections["run"])

@@ -61,8 +61,9 @@ class TensorBoardLog:
 
     A run's step is its episode count across both phases (training episodes first), so
     its test episodes follow its training curve. The losses (`losses/td_pursuer`,
-    `losses/td_evader`) go to a writer of their own per run, stepped by the run's env
-    steps, at each loss sample the trainer keeps (every 100 env steps).
+    `losses/td_evader`; a BenchMARL side's as `losses/loss_objective_pursuer`, ...) go to
+    a writer of their own per run, stepped by the run's env steps, at each loss sample
+    the trainer keeps (every 100 env steps; a BenchMARL side's every iteration).
     """
 
     def __init__(self, folder: Path, runs: int, records: list[dict], env_steps) -> None:
@@ -99,12 +100,15 @@ class TensorBoardLog:
             self.count[k] += 1
 
     def add_losses(self, losses: list[dict]) -> None:
-        """Loss samples of the trainer (`Trainer.losses` entries: side, env_step, loss)."""
+        """Loss samples of the trainer (`Trainer.losses` entries: side, env_step, loss per
+        run, and the loss's name where it is not CRS-DQN's TD loss: BenchMARL's
+        `loss_objective`, ...), as `losses/NAME_SIDE`."""
         for entry in losses:
+            name = entry.get("name", "td")
             for k, value in enumerate(entry["loss"]):
                 if value is not None:
                     self.loss_writers[k].add_scalar(
-                        f"losses/td_{entry['side']}", value, entry["env_step"]
+                        f"losses/{name}_{entry['side']}", value, entry["env_step"]
                     )
 
     def close(self) -> None:

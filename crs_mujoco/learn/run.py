@@ -1,7 +1,7 @@
 """Runs: what one training run is (`RunConfig`), and what a Trainer's runs share.
 
-A run is one configuration (`EnvConfig`, `DQNConfig`, the policies and the protocol)
-and one seed; `RunConfig.seeds` lists the seeds of the runs of one configuration,
+A run is one configuration (`EnvConfig`, `DQNConfig`, `MarlConfig`, the policies and
+the protocol) and one seed; `RunConfig.seeds` lists the seeds of the runs of one configuration,
 which are trained together. `run_streams(seed)` derives a run's own random stream
 (exploration, replay sampling) and its network-init seed from its seed.
 """
@@ -17,15 +17,22 @@ import numpy as np
 
 from crs_mujoco.game import sides
 from crs_mujoco.game.config import EnvConfig
-from crs_mujoco.learn.config import DQNConfig
+from crs_mujoco.learn.config import DQNConfig, MarlConfig
 
 if TYPE_CHECKING:
     import torch
 
-POLICIES = ("crs-dqn", "dqn", "rule", "random")
+DQN_POLICIES = ("crs-dqn", "dqn")
+"""Learned by the lockstep trainer: 'crs-dqn' masked, 'dqn' over all moves (mask 'none')."""
+MARL_POLICIES = ("mappo", "ippo", "qmix", "vdn", "iql", "masac")
+"""Learned through BenchMARL (`experiments.marl`, docs/marl.md), in its own env."""
+MARL_ON_POLICY = ("mappo", "ippo")
+"""The on-policy ones (the rest are off-policy): both sides learning in one BenchMARL
+experiment need algorithms of one kind."""
+POLICIES = ("crs-dqn", "dqn", "rule", "random", *MARL_POLICIES)
 """'crs-dqn': learned, masked; 'dqn': learned over all moves (mask 'none'); 'rule': the
-greedy rule; 'random': uniform over the allowed moves."""
-LEARNED = ("crs-dqn", "dqn")
+greedy rule; 'random': uniform over the allowed moves; MARL_POLICIES: BenchMARL's."""
+LEARNED = DQN_POLICIES + MARL_POLICIES
 SIDES = tuple(sides.SIDES)
 """Side names, pursuers first."""
 TEST_SEED_OFFSET = 1_000_003
@@ -59,10 +66,12 @@ class RunConfig:
     """The game."""
     dqn: DQNConfig = field(default_factory=DQNConfig)
     """The learner."""
+    marl: MarlConfig = field(default_factory=MarlConfig)
+    """How a BenchMARL algorithm trains (a side whose policy is in MARL_POLICIES)."""
     pursuer_policy: str = "crs-dqn"
-    """Pursuers' policy: 'crs-dqn', 'dqn', 'rule' or 'random'."""
+    """Pursuers' policy: one of POLICIES."""
     evader_policy: str = "crs-dqn"
-    """Evaders' policy: 'crs-dqn', 'dqn', 'rule' or 'random'."""
+    """Evaders' policy: one of POLICIES."""
     frozen: tuple[str, ...] = ()
     """Learned sides that act greedily and never update ('pursuer', 'evader')."""
     train_episodes: int = 1000
@@ -116,6 +125,53 @@ class RunConfig:
             raise ValueError(
                 f"RunConfig.device={self.device!r} is invalid: expected 'auto', 'cpu' or 'cuda'"
             )
+        self._check_learners()
+
+    def _check_learners(self) -> None:
+        """Two learning sides train in one loop: the lockstep trainer's (CRS-DQN) or one
+        BenchMARL experiment, whose collection loop is on-policy or off-policy."""
+        if not self.train_episodes:
+            return
+        learning = {s: getattr(self, f"{s}_policy") for s in SIDES if self.learns(s)}
+        marl = {s: p for s, p in learning.items() if p in MARL_POLICIES}
+        if not marl:
+            return
+        given = ", ".join(f"{s}_policy={p!r}" for s, p in learning.items())
+        if len(marl) < len(learning):
+            raise ValueError(
+                f"RunConfig {given} is invalid: a BenchMARL algorithm and CRS-DQN cannot "
+                "learn in one run (BenchMARL's collection loop against the lockstep trainer); "
+                "play the other side with 'rule' or 'random', or give both sides BenchMARL "
+                "algorithms"
+            )
+        kinds = {p in MARL_ON_POLICY for p in marl.values()}
+        if len(kinds) > 1:
+            raise ValueError(
+                f"RunConfig {given} is invalid: both sides learn in one BenchMARL experiment, "
+                f"whose collection loop is on-policy {MARL_ON_POLICY} or off-policy "
+                f"{tuple(p for p in MARL_POLICIES if p not in MARL_ON_POLICY)}: pick both "
+                "from one kind"
+            )
+        frozen = [s for s in self.frozen if getattr(self, f"{s}_policy") in LEARNED]
+        if frozen:
+            raise ValueError(
+                f"RunConfig.frozen={list(self.frozen)!r} is invalid with a BenchMARL side "
+                f"learning: the frozen {frozen[0]}s have no trained networks to play; play "
+                "them with 'rule' or 'random'"
+            )
+
+    @property
+    def marl_sides(self) -> dict[str, str]:
+        """{side: policy} of the sides BenchMARL trains (learning, MARL_POLICIES)."""
+        return {
+            s: getattr(self, f"{s}_policy")
+            for s in SIDES
+            if self.learns(s) and getattr(self, f"{s}_policy") in MARL_POLICIES
+        }
+
+    def marl_budget(self) -> int:
+        """The training budget of each run of a BenchMARL side, in env steps (`MarlConfig`)."""
+        return self.marl.budget(self.train_episodes, self.env.max_steps)
 
     @property
     def game(self) -> EnvConfig:
@@ -142,9 +198,16 @@ class RunConfig:
         return torch.device(self.device)
 
     def to_dict(self) -> dict[str, Any]:
+        """The fields as plain data; `marl` is left out while it holds its defaults, so
+        that the files of a CRS-DQN run (and the cell ids of docs/experiments.md) are as
+        they were before it existed."""
         out = dataclasses.asdict(self)
         out["env"] = self.env.to_dict()
         out["dqn"] = self.dqn.to_dict()
+        if self.marl == MarlConfig():
+            del out["marl"]
+        else:
+            out["marl"] = self.marl.to_dict()
         out["seeds"] = list(self.seeds)
         out["frozen"] = list(self.frozen)
         return out
@@ -160,6 +223,8 @@ class RunConfig:
             data["env"] = EnvConfig.from_dict(data["env"])
         if "dqn" in data:
             data["dqn"] = DQNConfig.from_dict(dict(data["dqn"]))
+        if "marl" in data:
+            data["marl"] = MarlConfig.from_dict(dict(data["marl"]))
         return cls(**data)
 
 

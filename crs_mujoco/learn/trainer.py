@@ -35,12 +35,14 @@ from crs_mujoco.game.core import Observation
 from crs_mujoco.game.metrics import LINK_COLUMNS, episode_record, link_counts, summarize
 from crs_mujoco.game.params import SHAPE_FIELDS
 from crs_mujoco.game.sides import SIDES, SideSpec
+from crs_mujoco.learn.actor import ActorLearner
 from crs_mujoco.learn.dqn import DQNLearner
 from crs_mujoco.learn.policies import fixed_moves
 from crs_mujoco.learn.protocol import Learner, Transitions
 from crs_mujoco.learn.run import (
     COMMON_FIELDS,
     LEARNED,
+    MARL_POLICIES,
     TEAM_FIELDS,
     RunConfig,
     auto_threads,
@@ -53,8 +55,18 @@ from crs_mujoco.sim.batched import BatchedPursuit, StepResult
 def make_learner(
     run: RunConfig, spec: SideSpec, inits: list[int], games: Sequence[EnvConfig], device
 ) -> Learner:
-    """The learner of a side whose policy is learned (today every learned policy is DQN:
-    'crs-dqn' masked, 'dqn' over all moves, which `RunConfig.game` unmasks)."""
+    """The learner of a side whose policy is learned: DQN ('crs-dqn' masked, 'dqn' over all
+    moves, which `RunConfig.game` unmasks), or the actors of a BenchMARL side
+    (`actor.ActorLearner`: BenchMARL trains them, the trainer plays them frozen)."""
+    policy = getattr(run, spec.key("policy"))
+    if policy in MARL_POLICIES:
+        return ActorLearner(
+            policy,
+            [spec.obs_dim(g) for g in games],
+            [spec.count(g) for g in games],
+            spec.n_moves,
+            device,
+        )
     return DQNLearner(
         run.dqn,
         inits,
@@ -138,6 +150,13 @@ class Trainer:
                         f"{getattr(self.cells[0], name)!r}, cell {c} has {getattr(cell, name)!r}"
                     )
         run = self.run = self.cells[0]
+        learning_marl = [s for s, p in run.marl_sides.items() if run.train_episodes]
+        if learning_marl:
+            raise ValueError(
+                f"the {learning_marl[0]}s' {getattr(run, learning_marl[0] + '_policy')!r} learns "
+                "through BenchMARL (experiments.marl), not in the lockstep trainer: a Trainer "
+                "plays it frozen (RunConfig.frozen), with train_episodes=0"
+            )
         shape_of = [tuple(getattr(cell.game, f) for f in SHAPE_FIELDS) for cell in self.cells]
         for c, cell in enumerate(self.cells):
             for name in SHAPE_FIELDS:
