@@ -338,7 +338,7 @@ def experiment(
     config = config if config is not None else experiment_config()
     if config.save_folder is not None:  # BenchMARL makes only the experiment's own folder
         Path(config.save_folder).mkdir(parents=True, exist_ok=True)
-    return Experiment(
+    out = Experiment(
         task=task,
         algorithm_config=algo,
         model_config=model if model is not None else MlpConfig.get_from_yaml(),
@@ -347,6 +347,25 @@ def experiment(
         config=config,
         callbacks=[EpisodeOutcomes(), *callbacks],
     )
+    share_ensemble_losses(out)
+    return out
+
+
+def share_ensemble_losses(experiment: Experiment) -> None:
+    """Make each algorithm of an `EnsembleAlgorithm` use the experiment's loss of its group.
+
+    In BenchMARL 1.5.2 an ensemble builds each group's loss through the ensemble, but
+    MAPPO's and IPPO's `process_batch` (which computes the advantages with the critic)
+    asks the group's own algorithm, which builds a second loss of its own on its first
+    call: an actor and a critic that no optimiser updates. So an ensemble's PPO groups
+    would learn from the advantages of an untrained critic (and a resumed run, building
+    that second loss at another point of the random streams, would not continue exactly).
+    This hands each algorithm the experiment's loss and target updater of its group."""
+    ensemble = experiment.algorithm
+    if not hasattr(ensemble, "algorithms_map"):
+        return
+    for group, algorithm in ensemble.algorithms_map.items():
+        algorithm._losses_and_updaters[group] = ensemble.get_loss_and_updater(group)
 
 
 def scalars(experiment: Experiment) -> dict[str, list[tuple[int, float]]]:
@@ -360,6 +379,84 @@ def scalars(experiment: Experiment) -> dict[str, list[tuple[int, float]]]:
     return out
 
 
+# -- the trained actor as plain data ------------------------------------------------------
+
+ACTIVATION_CLASSES: dict[type, str] = {
+    torch.nn.Tanh: "tanh",
+    torch.nn.ReLU: "relu",
+    torch.nn.ELU: "elu",
+    torch.nn.GELU: "gelu",
+    torch.nn.SiLU: "silu",
+    torch.nn.Sigmoid: "sigmoid",
+    torch.nn.Softplus: "softplus",
+    torch.nn.LeakyReLU: "leaky_relu",
+    torch.nn.Identity: "identity",
+}
+"""The torch.nn activations an exported actor may use, by their names in `learn.actor`
+(`learn.actor.ACTIVATIONS`, the same names)."""
+
+
+def actor_state(experiment: Experiment, group: str) -> dict[str, Any]:
+    """The policy network of `group` in `experiment` as `learn.actor`'s plain data (its
+    layers' weights and biases, copied to the CPU, and its activation): what a run's
+    `policy.pt` stores, played without BenchMARL (`learn.actor.ActorLearner`).
+
+    Only BenchMARL's MLP on the agents' own observations can be written so (its default
+    model; its networks read `(group, "observation")`): any other model, a layer class
+    other than `torch.nn.Linear`, a norm layer or activation arguments are a ValueError."""
+    from benchmarl.models.mlp import Mlp
+
+    model_config = experiment.model_config
+    if not isinstance(model_config, MlpConfig):
+        raise ValueError(
+            f"the policy model is {type(model_config).__name__}: only BenchMARL's MlpConfig "
+            "can be stored as a policy file of this project"
+        )
+    problems = []
+    if model_config.layer_class is not torch.nn.Linear:
+        problems.append(f"layer_class {model_config.layer_class.__name__}")
+    if model_config.norm_class is not None:
+        problems.append(f"norm_class {model_config.norm_class.__name__}")
+    if model_config.activation_kwargs:
+        problems.append(f"activation_kwargs {model_config.activation_kwargs}")
+    activation = ACTIVATION_CLASSES.get(model_config.activation_class)
+    if activation is None:
+        problems.append(f"activation_class {model_config.activation_class.__name__}")
+    if problems:
+        raise ValueError(
+            f"the policy's MlpConfig has {', '.join(problems)}: a stored actor has torch.nn."
+            f"Linear layers, no norm layers and one of the activations "
+            f"{sorted(c.__name__ for c in ACTIVATION_CLASSES)} at its default arguments"
+        )
+    policy = experiment.algorithm.get_policy_for_loss(group)
+    models = [m for m in policy.modules() if isinstance(m, Mlp)]
+    if len(models) != 1:
+        raise ValueError(f"the {group} policy has {len(models)} MLP models: expected one")
+    model = models[0]
+    if list(model.in_keys) != [(group, "observation")] or not model.input_has_agent_dim:
+        raise ValueError(
+            f"the {group} policy reads {list(model.in_keys)}: a stored actor reads the "
+            f"agents' own observations, [({group!r}, 'observation')]"
+        )
+    if model.centralised:
+        raise ValueError(f"the {group} policy is centralised: a stored actor is not")
+    params = model.mlp.params
+    layers = sorted({int(index) for index, _ in params.keys(True, True)})
+    weights, biases = [], []
+    for index in layers:
+        w = params.get((str(index), "weight")).detach().to("cpu", torch.float32).clone()
+        b = params.get((str(index), "bias")).detach().to("cpu", torch.float32).clone()
+        if model.share_params:  # (out, in): one row for every agent
+            w, b = w[None], b[None]
+        weights.append(w.contiguous())
+        biases.append(b.contiguous())
+    config = experiment.algorithm_config
+    if isinstance(config, EnsembleAlgorithmConfig):
+        config = config.algorithm_configs_map[group]
+    algorithm = type(config).__name__.removesuffix("Config").lower()
+    return {"algorithm": algorithm, "activation": activation, "weights": weights, "biases": biases}
+
+
 __all__ = [
     "ALGORITHMS",
     "LEARN",
@@ -368,10 +465,12 @@ __all__ = [
     "OUTCOME_KEYS",
     "EpisodeOutcomes",
     "PursuitTask",
+    "actor_state",
     "algorithm_config",
     "experiment",
     "experiment_config",
     "outcomes",
     "scalars",
+    "share_ensemble_losses",
     "task",
 ]

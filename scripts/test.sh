@@ -2,9 +2,11 @@
 # The test command: sets up .venv, lints, runs the whole test suite on every core
 # (pytest-xdist, whole files to a worker: module fixtures are built once; at most 4
 # workers, TEST_WORKERS=N to choose, 0 for one process). Extra arguments go to pytest.
-# Then the BenchMARL tests (tests/test_benchmarl.py) in their own env, .venv-benchmarl
-# (scripts/setup_benchmarl.sh; docs/marl.md), where a missing benchmarl fails them
-# rather than skipping them; they run every time, whatever the arguments.
+# Then the BenchMARL tests (tests/test_benchmarl.py, and tests/test_marl_runs.py: the
+# harness's runs, which also call the main env's python on the folders they make) in
+# their own env, .venv-benchmarl (scripts/setup_benchmarl.sh; docs/marl.md), where a
+# missing benchmarl fails them rather than skipping them; they run every time, whatever
+# the arguments.
 # pytest's exit code 5 (no tests collected) is a failure here.
 set -uo pipefail
 cd "$(dirname "$0")/.."
@@ -21,7 +23,7 @@ if [ "$rc" -eq 5 ]; then
   rc=1
 fi
 CRS_BENCHMARL_REQUIRED=1 .venv-benchmarl/bin/python -m pytest -q -p no:cacheprovider \
-  tests/test_benchmarl.py
+  tests/test_benchmarl.py tests/test_marl_runs.py
 brc=$?
 if [ "$brc" -eq 5 ]; then
   echo "pytest collected no BenchMARL tests: failing" >&2

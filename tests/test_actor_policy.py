@@ -4,17 +4,19 @@ What a run trained through BenchMARL stores (`learn.actor`: the actor's layers a
 tensors) plays in this env: the Trainer's test phase, `eval --run`, cross-play, a fixed
 side of the TorchRL env. These tests write such files by hand (tests/test_marl_runs.py
 makes them with BenchMARL, in .venv-benchmarl). Also here: the run configurations a
-BenchMARL side may be part of, and its `[marl]` section.
+BenchMARL side may be part of, its `[marl]` section, and this env's one-line refusal.
 """
 
 from __future__ import annotations
 
+import importlib.util
 import json
 from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
+from cli_helpers import error_of
 
 from crs_mujoco.experiments import checkpoints, presets
 from crs_mujoco.experiments.grid import cell_id
@@ -239,3 +241,24 @@ def test_a_marl_table_key_is_set_by_its_dotted_name():
     assert run.marl.model == {"num_cells": [64, 64]}
     with pytest.raises(ValueError, match="is not a field"):
         presets.owner("marl.budget.x")
+
+
+NO_BENCHMARL = importlib.util.find_spec("benchmarl") is None
+
+
+@pytest.mark.skipif(not NO_BENCHMARL, reason="this env has BenchMARL")
+def test_this_env_refuses_a_benchmarl_run_in_one_line_before_any_work(tmp_path):
+    out = tmp_path / "run"
+    message = error_of(["train", "--preset", "smoke", "--pursuer-policy", "mappo", "--out", out])
+    assert "pursuer_policy='mappo' trains through BenchMARL" in message
+    assert "`bash scripts/setup_benchmarl.sh`" in message
+    assert "`.venv-benchmarl/bin/crs-mujoco train ...`" in message
+    assert not out.exists() or not any(out.iterdir())
+    grid = tmp_path / "grid.toml"
+    grid.write_text(
+        '[grid]\nexperiment = "learners"\npursuer_policy = ["crs-dqn", "qmix"]\n'
+        '[run]\nevader_policy = "rule"\n'
+    )
+    message = error_of(["sweep", grid, "--out", tmp_path / "sweep"])
+    assert "`.venv-benchmarl/bin/crs-mujoco sweep ...`" in message
+    assert not (tmp_path / "sweep").exists() or not any((tmp_path / "sweep").iterdir())

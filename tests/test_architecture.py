@@ -10,7 +10,7 @@ arrow between two modules). The layers, bottom first:
 | `sim`                     | `game`, `resources`; `sim.pettingzoo` also `record` (its `render()` draws with the videos' renderer); `sim.torchrl` also `experiments` (a side it plays from a run's `policy.pt`, `experiments.policy_side`) |
 | `record`                  | `game`, `sim`, `files`, `resources`                          |
 | `learn`                   | `game`, `sim`                                                |
-| `experiments`             | `game`, `sim`, `learn`, `record`, `files`, `resources`       |
+| `experiments`             | `game`, `sim`, `learn`, `record`, `files`, `resources`, `benchmarl` (`experiments.marl`: BenchMARL's training of a run) |
 | `benchmarl`               | `game`, `sim` (BenchMARL's task over the TorchRL env, `sim.torchrl`) |
 | `cli`                     | everything                                                   |
 | `analysis` (outside)      | `crs_mujoco.files`, `crs_mujoco.experiments.grid` (setting names) |
@@ -31,7 +31,7 @@ ALLOWED = {
     "sim": {"game", "resources"},
     "record": {"game", "sim", "files", "resources"},
     "learn": {"game", "sim"},
-    "experiments": {"game", "sim", "learn", "record", "files", "resources"},
+    "experiments": {"game", "sim", "learn", "record", "files", "resources", "benchmarl"},
     "benchmarl": {"game", "sim"},
     "cli": {"game", "sim", "learn", "record", "experiments", "files", "resources"},
 }

@@ -2,7 +2,7 @@
 
 | command   | what it does                                                        | module       |
 |-----------|---------------------------------------------------------------------|--------------|
-| `train`   | train and test CRS-DQN runs from a preset (a rerun resumes)          | `cli.runs`   |
+| `train`   | train and test CRS-DQN or BenchMARL runs from a preset (resumes)     | `cli.runs`   |
 | `eval`    | test a trained run, or fixed policies on its config                  | `cli.runs`   |
 | `rollout` | play fixed policies of both sides and print the metrics             | `cli.runs`   |
 | `sweep`   | train and test every cell of an experiment grid                     | `cli.sweep`  |

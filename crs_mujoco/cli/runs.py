@@ -1,7 +1,8 @@
 """`crs-mujoco train`, `eval` and `rollout`: training runs, their evaluation, fixed policies.
 
 - `train --preset NAME_OR_PATH [--set field=value ...] --out DIR`: train and test
-  CRS-DQN runs (one per seed, batched); a rerun into the same DIR resumes.
+  CRS-DQN runs (one per seed, batched), or runs of BenchMARL's algorithms
+  (`--pursuer-policy mappo`, in `.venv-benchmarl`); a rerun into the same DIR resumes.
 - `eval --run DIR`: test a trained run, or fixed policies on its config.
 - `rollout`: play fixed policies (the greedy rule or uniform random) of both sides on a
   config and print the metrics.
@@ -105,11 +106,12 @@ def _log_selection(args: argparse.Namespace, test_episodes: int = 1):
 
 
 def cmd_train(args: argparse.Namespace) -> Path:
-    from crs_mujoco.experiments.runs import check_log_episodes, train
+    from crs_mujoco.experiments.runs import check_log_episodes, check_marl, train
 
     try:
         out = out_folder(args.out)
         run = presets.build_run(_run_sections(args))
+        check_marl(run)  # BenchMARL is there, and its configs build
         log = _log_selection(args, run.test_episodes)
         log.check_runs(len(run.seeds))
         check_log_episodes(log, run)
@@ -117,10 +119,14 @@ def cmd_train(args: argparse.Namespace) -> Path:
     except (TypeError, ValueError) as err:
         raise SystemExit(f"error: {err}") from None
     game = run.game
+    if run.marl_sides:  # BenchMARL's budget is in env steps (docs/marl.md: the harness)
+        training = f"{run.marl_budget():,} training env steps (BenchMARL) per run +"
+    else:
+        training = f"{run.train_episodes} train +"
     print(
         f"training {len(run.seeds)} run(s): {run.pursuer_policy} pursuers vs {run.evader_policy} evaders, "
         f"{game.n_pursuers}P/{game.n_evaders}E, boundary={game.boundary}, "
-        f"masks={game.pursuer_mask}/{game.evader_mask}{_dynamics(game)}, {run.train_episodes} train + "
+        f"masks={game.pursuer_mask}/{game.evader_mask}{_dynamics(game)}, {training} "
         f"{run.test_episodes} test episodes, device={device}"
     )
     try:
@@ -207,9 +213,13 @@ def _log_options(p: argparse.ArgumentParser, default: str) -> None:
 
 def add_parsers(sub) -> None:
     """Register `train`, `eval` and `rollout` on the `crs-mujoco` subparsers."""
-    policies = "'crs-dqn', 'dqn' (unmasked), 'rule' or 'random'"
+    policies = (
+        "'crs-dqn', 'dqn' (unmasked), 'rule', 'random', or BenchMARL's 'mappo', 'ippo', "
+        "'qmix', 'vdn', 'iql', 'masac' (in .venv-benchmarl; docs/marl.md)"
+    )
     tr = sub.add_parser(
-        "train", help="train and test CRS-DQN runs (resumes into an existing --out)"
+        "train",
+        help="train and test CRS-DQN or BenchMARL runs (resumes into an existing --out)",
     )
     tr.add_argument(
         "--preset", default="paper", help="preset name under train/ or a TOML path (default: paper)"

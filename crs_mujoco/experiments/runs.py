@@ -74,6 +74,7 @@ def _drive(
     every: int,
     on_checkpoint: Callable[[dict], None] | None = None,
     sinks: tuple = (),
+    desc: str = "train+test",
 ) -> None:
     """Advance `trainer` to its end, saving `out/checkpoint.pt` every `every` training
     episodes, and after the lockstep in flight when a signal came inside
@@ -88,7 +89,7 @@ def _drive(
         initial=len(trainer.records),
         unit="ep",
         disable=not progress,
-        desc="train+test",
+        desc=desc,
     )
     last_ckpt = min(trainer.done_count) // every if trainer.phase == "train" else None
 
@@ -133,8 +134,9 @@ def exploration_warning(run: RunConfig) -> str | None:
     """A one-line warning when the ε-greedy schedule is cut short: the run trains fewer
     episodes than ε takes to decay (`--episodes 60` with the default decay over 500 ends
     at ε = 0.886), so the test measures a policy trained while still exploring. None
-    when the decay ends within the training, or nothing learns."""
-    if not (run.train_episodes and any(run.learns(side) for side in ("pursuer", "evader"))):
+    when the decay ends within the training, or no side learns CRS-DQN."""
+    dqn_sides = [s for s in ("pursuer", "evader") if run.learns(s) and s not in run.marl_sides]
+    if not (run.train_episodes and dqn_sides):
         return None
     dqn = run.dqn
     if run.train_episodes >= dqn.eps_decay_episodes:
@@ -148,12 +150,49 @@ def exploration_warning(run: RunConfig) -> str | None:
     )
 
 
+BENCHMARL_SETUP = "bash scripts/setup_benchmarl.sh"
+
+
+def require_benchmarl(run: RunConfig, command: str = "train") -> None:
+    """Refuse, before any work, a run a BenchMARL algorithm trains where BenchMARL is not
+    installed (it needs torchrl < 0.12 and has an env of its own, docs/marl.md): one
+    line saying how to set that env up and run the command there."""
+    import importlib.util
+
+    sides = run.marl_sides
+    if not sides or importlib.util.find_spec("benchmarl") is not None:
+        return
+    side, policy = next(iter(sides.items()))
+    raise ValueError(
+        f"{side}_policy={policy!r} trains through BenchMARL, which this env lacks (it needs "
+        f"torchrl < 0.12: docs/marl.md); set up its env with `{BENCHMARL_SETUP}`, then run "
+        f"`.venv-benchmarl/bin/crs-mujoco {command} ...` with the same options"
+    )
+
+
+def check_marl(run: RunConfig) -> None:
+    """A BenchMARL run's checks before any work: BenchMARL is there (`require_benchmarl`)
+    and the run's BenchMARL configs build (`marl.check_run`)."""
+    if not run.marl_sides:
+        return
+    require_benchmarl(run)
+    from crs_mujoco.experiments.marl import check_run
+
+    check_run(run)
+
+
 def check_log_episodes(log: LogSelection | None, run: RunConfig) -> None:
     """Refuse, before any work, a `--log-episodes` item that names an episode beyond the
     phase's episodes in `run` (`test:99` with 3 test episodes, `train:0-999` with 500):
     it would log nothing, or less than it says, without a word. `all` names every
     episode there is, however many."""
     for phase, first, last, _ in () if log is None else log.ranges:
+        if phase == "train" and run.marl_sides:
+            raise ValueError(
+                f"--log-episodes train:...: the training episodes of "
+                f"{'/'.join(run.marl_sides.values())} are played in BenchMARL's envs and "
+                "are not logged; log test episodes (test:...)"
+            )
         count = run.train_episodes if phase == "train" else run.test_episodes
         if last >= count:
             named = f"{phase}:{first}" if first == last else f"{phase}:{first}-{last}"
@@ -197,6 +236,7 @@ def train(
         log.check_runs(len(run.seeds))
     check_log_episodes(log, run)
     check_buildable(run.game)
+    check_marl(run)
     with hold(out, "train", check=lambda: _check_train_folder(out, run)):
         remove_stale_temporaries(out)
         warning = exploration_warning(run)
@@ -231,6 +271,12 @@ def _train(
     tensorboard: bool,
 ) -> dict:
     meta = {"run": run.to_dict(), **provenance}
+    if run.marl_sides:  # BenchMARL trains, the rest is as below (experiments.marl_runs)
+        from crs_mujoco.experiments.marl_runs import train_run
+
+        labels = {"run_dir": str(out), "run": run.to_dict()}
+        logger = _logger(out / "logs", log, log_layout, labels, provenance)
+        return train_run(run, out, meta, progress, logger, tensorboard, _drive, write_results)
     ckpt = out / "checkpoint.pt"
     trainer = Trainer(run)
     state = checkpoints.load(ckpt, trainer.device) if ckpt.is_file() else None
@@ -292,7 +338,17 @@ def _train(
     if games is not None:
         final["crossplay"] = games
     checkpoints.save(ckpt, final)
-    checkpoints.save(out / "policy.pt", {"run": run.to_dict(), "networks": trainer.policy_state()})
+    return write_results(out, run, trainer, trainer.policy_state(), games)
+
+
+def write_results(
+    out: Path, run: RunConfig, trainer: Trainer, networks: dict, games, extra: dict | None = None
+) -> dict:
+    """The finished run's `policy.pt` ({"run", "networks"}), `episodes.csv` (every record
+    of `trainer`), and `summary.json`: the test metrics (the training's without test
+    episodes), with the cross-play `games` (`crossplay.crossplay`) and `extra`'s keys;
+    returns the summary."""
+    checkpoints.save(out / "policy.pt", {"run": run.to_dict(), "networks": networks})
     write_csv(out / "episodes.csv", trainer.records)
     summary = trainer.summary("test") if run.test_episodes else trainer.summary("train")
     if games is not None:
@@ -300,6 +356,7 @@ def _train(
         summary["crossplay"] = pooled
         for entry, mine in zip(summary["per_run"], per_run, strict=True):
             entry["crossplay"] = mine
+    summary.update(extra or {})
     write_json(out / "summary.json", summary)
     return summary
 

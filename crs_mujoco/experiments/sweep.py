@@ -91,6 +91,10 @@ def train_chunk(
         members = [by_key[k] for k in saved["members"]]
     if not members:
         return 0
+    if members[0][0].run.marl_sides:  # a chunk's cells share their policies (grid.group_key)
+        return _train_marl_chunk(
+            chunk, members, state, done, on_row, on_episodes, checkpoint, checkpoint_minutes
+        )
     keys = [f"{c.cell_id}-s{s}" for c, s in members]
     # one RunConfig per cell, holding the seeds of its runs in this chunk
     order: dict[str, list[int]] = {}
@@ -145,6 +149,34 @@ def train_chunk(
         checkpoint.unlink()
     played = sum(r["length"] for runs in games.values() for records in runs for r in records)
     return int(sum(r["length"] for r in trainer.records) + played)
+
+
+def _train_marl_chunk(
+    chunk, members, state, done, on_row, on_episodes, checkpoint, checkpoint_minutes
+) -> int:
+    """`train_chunk` of BenchMARL cells (`marl_runs.train_chunk`): the same rows, each
+    with the env steps its run trained for as `env_steps.train`."""
+    from crs_mujoco.experiments.marl_runs import train_chunk as train_marl
+
+    def emit(trainer, cells, games, start, frames) -> None:
+        written = {(cells[c].cell_id, s) for c, s in trainer.members} & done
+        rest = [
+            k
+            for k in range(trainer.K)
+            if (cells[trainer.members[k][0]].cell_id, trainer.members[k][1]) not in written
+        ]
+        trained = {(cells[c].cell_id, s): frames[k] for k, (c, s) in enumerate(trainer.members)}
+
+        def with_frames(row: dict) -> None:
+            row["env_steps"]["train"] = int(trained[row["cell_id"], row["seed"]])
+            on_row(row)
+
+        if rest:
+            _emit(trainer, cells, rest, chunk, start, written, with_frames, games)
+
+    return train_marl(
+        chunk, members, state, on_row, on_episodes, checkpoint, checkpoint_minutes, emit
+    )
 
 
 def _load_chunk_checkpoint(path: Path, chunk: Chunk) -> dict | None:
@@ -367,6 +399,13 @@ def run_sweep(
         raise ValueError(f"--shard {index}/{count} is invalid: expected I/N with 0 <= I < N")
     for game in dict.fromkeys(c.run.game for c in cells):
         check_buildable(game)
+    marl_cells = [c for c in cells if c.run.marl_sides]
+    if marl_cells:
+        from crs_mujoco.experiments.runs import check_marl, require_benchmarl
+
+        require_benchmarl(marl_cells[0].run, "sweep")
+        for cell in marl_cells:
+            check_marl(cell.run)
 
     def check() -> None:
         refuse_foreign_folder(out, "sweep")
