@@ -483,3 +483,35 @@ def test_the_ray_backend_gives_the_local_rows(swept, tmp_path):
     assert sorted(remote) == sorted(rows)
     for name in rows:
         assert result_part(remote[name]) == result_part(rows[name]), name
+
+
+def test_a_replay_buffer_cut_to_the_budget_trains_as_benchmarls_whole_one(tiny, monkeypatch):
+    """The harness allocates an off-policy buffer of the budget's frames, not BenchMARL's
+    1,000,000 (a checkpoint holds it whole): it never fills, and the weights are those of
+    a training with BenchMARL's buffer."""
+    import crs_mujoco.experiments.marl as marl
+
+    run = presets.build_run(presets.load_preset(str(tiny)))
+    run = dataclasses.replace(run, pursuer_policy="iql", seeds=(0,))
+    cut = MemberTraining(run, lambda columns: None)
+    keep = marl.experiment_config
+
+    def whole(*args):
+        config = keep(*args)
+        config.off_policy_memory_size = 1_000_000  # BenchMARL's default
+        return config
+
+    monkeypatch.setattr(marl, "experiment_config", whole)
+    big = MemberTraining(run, lambda columns: None)
+    try:
+        assert cut.experiment.config.off_policy_memory_size == 480
+        assert big.experiment.config.off_policy_memory_size == 1_000_000
+        for member in (cut, big):
+            while not member.finished():
+                member.iteration()
+        assert len(cut.experiment.replay_buffers["pursuer"]) == 480
+        a, b = (cb.actor_state(m.experiment, "pursuer") for m in (cut, big))
+    finally:
+        cut.close()
+        big.close()
+    assert all(torch.equal(x, y) for x, y in zip(a["weights"], b["weights"], strict=True))

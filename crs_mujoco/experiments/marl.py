@@ -9,7 +9,7 @@ other, each run (a configuration and a seed) one BenchMARL `Experiment` over the
 |---------------------------|----------------------------------------------------------------|
 | the algorithms            | BenchMARL's, at its defaults (its yaml files), with `RunConfig.marl`'s fields over them; one group per learning side, the other side played inside the env (`rule` or `random`) |
 | the budget                | `RunConfig.marl_budget()` env steps (frames), rounded up to whole iterations |
-| what differs from BenchMARL's defaults | no evaluation (the run's own test phase is the test), no loggers, no BenchMARL checkpoints (the harness's own), the run's device |
+| what differs from BenchMARL's defaults | no evaluation (the run's own test phase is the test), no loggers, no BenchMARL checkpoints (the harness's own), the run's device, an off-policy buffer of at most the budget's frames (the same training) |
 | an iteration              | BenchMARL 1.5.2's `_collection_loop` body: collect a batch, extend each group's buffer, its optimiser steps, the exploration's annealing, the collector's weights (`iteration`, the same numbers as `Experiment.run()`) |
 | the training episodes     | recorded from the env's core as they end (`EpisodeTap`): the columns of `episodes.csv`, as the lockstep trainer's |
 | a checkpoint              | between two iterations: the experiment's state, the optimisers', the random streams, the env's games and the collector's current step (`MemberTraining.state_dict`): a resumed run continues exactly |
@@ -174,6 +174,10 @@ def experiment_config(run: RunConfig, folder: str, on_policy: bool):
         )
     batch = config.collected_frames_per_batch(on_policy)
     config.max_n_frames = math.ceil(budget / batch) * batch
+    # the replay buffer is allocated whole (BenchMARL's 1,000,000 frames) and a checkpoint
+    # holds it whole: it never holds more than the budget, and a buffer that never fills
+    # samples as a larger one does, so it is cut to the budget (the same training)
+    config.off_policy_memory_size = min(config.off_policy_memory_size, config.max_n_frames)
     return config
 
 
